@@ -1,0 +1,149 @@
+"""``Unit``: a flattened source and everything needed to map a driver's line back to the file.
+
+The flattened text carries no ``#line`` of ours: the origin map alone says where each
+output line came from, so the mapping is exact whatever a driver does with ``#line`` and
+source-string numbers.  ``#line`` directives that the sources themselves contain are kept
+(they are GLSL) and honoured by ``locate``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from dataclasses import dataclass, field
+from functools import cached_property
+
+from .origin import Origin, OriginMap
+
+_COMMENTS = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
+_CANON_TOKEN = re.compile(r"[A-Za-z_]\w*|\d[\w.]*|\.\d[\w.]*|\S")
+_IDENT = re.compile(r"[A-Za-z_]\w*")
+
+
+@dataclass(frozen=True)
+class LineDirective:
+    out_line: int        # output line that holds the #line
+    number: int          # its N
+    source: int | None   # its source-string number, if given
+
+
+@dataclass
+class Unit:
+    text: str
+    origin_map: OriginMap
+    path: str                                  # canonical path of the top-level file
+    target: str | None                         # "gl330", "es300", ... or None (unknown)
+    version: int | None                        # effective #version number (None if absent)
+    es: bool | None                            # profile is GLSL ES (None: unknown)
+    defines: dict[str, str]                    # injected -D defines, in order
+    files: dict[str, str]                      # every file read: canonical path -> sha1
+    tested: frozenset[str]                     # macro names looked up by conditionals
+    sources: dict[str, list[str]] = field(repr=False, default_factory=dict)
+    line_directives: tuple[LineDirective, ...] = ()
+    define_lines: dict[str, int] = field(default_factory=dict)   # -D name -> output line
+    probes: tuple[str, ...] = ()               # include candidates that did not exist
+
+    # -- line mapping --------------------------------------------------------------------
+    def driver_line_to_output(self, line: int, source: int | None = None) -> int | None:
+        """The output line a driver means by ``line``, honouring ``#line`` in the text."""
+        if not self.line_directives:
+            return line if 1 <= line <= self.origin_map.line_count else None
+        modern = self.es or (self.version or 110) >= 330
+        # segments: (first output line, number it gets, source string)
+        segments = [(1, 1, 0)]
+        for d in self.line_directives:
+            next_number = d.number if modern else d.number + 1
+            segments.append((d.out_line + 1, next_number, d.source if d.source is not None
+                             else segments[-1][2]))
+        hits = []
+        for k, (start, number, src) in enumerate(segments):
+            end = segments[k + 1][0] - 1 if k + 1 < len(segments) else self.origin_map.line_count
+            out = start + (line - number)
+            if start <= out <= end:
+                hits.append((src, out))
+        if not hits:
+            return None
+        if source is not None:
+            for src, out in hits:
+                if src == source:
+                    return out
+        return hits[0][1]
+
+    def origin(self, out_line: int) -> Origin | None:
+        return self.origin_map.origin(out_line)
+
+    def locate(self, line: int, source: int | None = None) -> tuple[str, int]:
+        """Map a driver-reported line to (original path, line).
+
+        Injected lines map to a pseudo path such as ``<-D SSAO=1>``, line 0; a line past
+        the end of the text maps to (``<unknown>``, 0).
+        """
+        out = self.driver_line_to_output(line, source)
+        origin = self.origin_map.origin(out) if out is not None else None
+        if origin is None:
+            return ("<unknown>", 0)
+        if origin.path is None:
+            return (f"<{origin.injected}>", 0)
+        return (origin.path, origin.line)
+
+    def output_line(self, out_line: int) -> str:
+        lines = self.lines
+        return lines[out_line - 1] if 1 <= out_line <= len(lines) else ""
+
+    def source_line(self, path: str, line: int) -> str | None:
+        lines = self.sources.get(path)
+        if lines is None or not 1 <= line <= len(lines):
+            return None
+        return lines[line - 1]
+
+    @cached_property
+    def lines(self) -> list[str]:
+        return self.text.split("\n")[:-1] if self.text.endswith("\n") else self.text.split("\n")
+
+    # -- identity ------------------------------------------------------------------------
+    @cached_property
+    def used_identifiers(self) -> frozenset[str]:
+        """Identifiers in the text outside comments and injected define lines, plus tested names."""
+        skip = set(self.define_lines.values())
+        if skip:
+            body = "\n".join(l for k, l in enumerate(self.lines, 1) if k not in skip)
+        else:
+            body = self.text
+        return frozenset(_IDENT.findall(_COMMENTS.sub(" ", body))) | self.tested
+
+    @cached_property
+    def effective_defines(self) -> dict[str, str]:
+        """The injected defines that can change what this text means."""
+        used = self.used_identifiers
+        return {k: v for k, v in self.defines.items() if k in used}
+
+    @cached_property
+    def canonical_text(self) -> str:
+        """Tokens one space apart, one logical line each, no comments, unused defines dropped.
+
+        Two units with equal canonical text compile to the same program; a comment-only
+        edit or an unused define does not change it.
+        """
+        dead = {line for name, line in self.define_lines.items() if name not in self.effective_defines}
+        lines = self.lines
+        if dead:
+            lines = [l for k, l in enumerate(lines, 1) if k not in dead]
+        body = _COMMENTS.sub(" ", "\n".join(lines).replace("\\\n", ""))
+        out = []
+        for line in body.split("\n"):
+            toks = _CANON_TOKEN.findall(line)
+            if toks:
+                out.append(" ".join(toks))
+        return "\n".join(out) + "\n"
+
+    @cached_property
+    def canonical_hash(self) -> str:
+        return hashlib.sha256(self.canonical_text.encode()).hexdigest()
+
+    def to_origin_json(self, path_map=None) -> dict:
+        omap = self.origin_map.relocated(path_map) if path_map else self.origin_map
+        obj = omap.to_json_obj()
+        obj["defines"] = dict(self.defines)
+        obj["target"] = self.target
+        return obj
+
