@@ -8,11 +8,10 @@ classes mix in the matching builtin so callers may catch either.  The CLI maps
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 
-@dataclass(frozen=True)
-class Site:
+class Site(NamedTuple):
     """A position in an original source file (1-based line; column 1-based or None)."""
 
     path: str

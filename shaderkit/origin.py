@@ -10,12 +10,10 @@ from __future__ import annotations
 
 import bisect
 import json
-from dataclasses import dataclass
-from typing import Iterable
+from typing import Iterable, NamedTuple
 
 
-@dataclass(frozen=True)
-class IncludeInstance:
+class IncludeInstance(NamedTuple):
     """One inclusion of a file: the file, and the ``#include`` site that pulled it in."""
 
     path: str
@@ -23,8 +21,7 @@ class IncludeInstance:
     site_line: int      # line of the #include in the parent (0 for the top-level file)
 
 
-@dataclass(frozen=True)
-class Origin:
+class Origin(NamedTuple):
     """Where one output line comes from."""
 
     path: str | None          # None for a line the tool injected
@@ -34,8 +31,7 @@ class Origin:
     included_from: tuple[tuple[str, int], ...]  # (path, line) of #include sites, innermost first
 
 
-@dataclass(frozen=True)
-class Run:
+class Run(NamedTuple):
     out_start: int      # first output line of the run (1-based)
     count: int
     instance: int       # index into OriginMap.instances; -1 for injected lines

@@ -30,10 +30,14 @@ from .paths import display_path
 from .source import CodeSpan, FileScan, SourceCache
 from .unit import LineDirective, Unit
 
+_CONDITIONALS = frozenset({"if", "ifdef", "ifndef", "elif", "else", "endif"})
 _TARGET = re.compile(r"(gl|es)(\d{3})\Z")
 _DEFINE_NAME = re.compile(r"[A-Za-z_]\w*\Z")
 _INCLUDE_EXTENSIONS = ("GL_GOOGLE_include_directive", "GL_GOOGLE_cpp_style_line_directive")
 _VERSION = re.compile(r"\s*(\d+)\s*(\w+)?\s*\Z")
+_DECIMAL = re.compile(r"(0|[1-9]\d{0,8})\Z")  # fits int32 without wrapping
+_COMPARE = {"==": int.__eq__, "!=": int.__ne__, "<": int.__lt__, ">": int.__gt__,
+            "<=": int.__le__, ">=": int.__ge__}
 
 
 @dataclass(frozen=True)
@@ -289,17 +293,28 @@ class _Walk:
         items = scan.items
         if inject_after is not None and inject_after < start:
             self._inject_defines()
+        lines = scan.lines
+        chunks = self.chunks
+        add_source = self.omap.add_source
+        limit = self.pp.limits.max_output_bytes
+        active = True
         for k in range(start, len(items)):
             it = items[k]
-            active = not frames or frames[-1].taking
-            if type(it) is CodeSpan:
-                if active:
-                    self._emit_source(scan, instance, it.start, it.end, it.starts_in_comment,
-                                      it.ends_in_comment, it.nbytes)
+            if it.__class__ is CodeSpan:
+                if active:  # inlined _emit_source: this is the hot path
+                    if it.starts_in_comment != self.out_in_comment:
+                        self._sync_comment(it.starts_in_comment)
+                    chunks.append(lines[it.start:it.end])
+                    add_source(instance, it.start + 1, it.end - it.start)
+                    self.out_bytes += it.nbytes
+                    if self.out_bytes > limit:
+                        self._grow(0)
+                    self.out_in_comment = it.ends_in_comment
             else:
                 name = it.name
-                if name in ("if", "ifdef", "ifndef", "elif", "else", "endif"):
+                if name in _CONDITIONALS:
                     self._conditional(scan, instance, frames, it, active)
+                    active = not frames or frames[-1].taking
                 elif active:
                     self._directive(scan, instance, it)
             if k == inject_after:
@@ -356,16 +371,38 @@ class _Walk:
 
     # -- conditionals --------------------------------------------------------------------
     def _evaluate(self, scan: FileScan, d, site: Site):
-        if d.name in ("ifdef", "ifndef"):
-            toks = tokenize(d.rest)
-            if len(toks) != 1 or not _DEFINE_NAME.match(toks[0]):
-                raise PreprocessError(f"#{d.name} needs exactly one macro name", site)
-            self.table.tested.add(toks[0])
-            hit = self.table.lookup(toks[0])
+        """1, 0, or None (unknown) for an #if/#elif/#ifdef/#ifndef directive."""
+        parsed = scan.memo.get(d.line)
+        if parsed is None:
+            parsed = scan.memo[d.line] = self._parse_condition(d, site)
+        kind, arg = parsed
+        table = self.table
+        if kind == "name":  # #ifdef / #ifndef
+            table.tested.add(arg)
+            hit = table.lookup(arg)
             if hit is UNKNOWN:
                 return None
             return int((hit is not None) == (d.name == "ifdef"))
-        return Evaluator(self.table, bool(self.es), site).evaluate(d.rest)
+        if kind == "compare":  # NAME op NUMBER, the commonest #if: no evaluator needed
+            name, op, number = arg
+            hit = table.lookup(name)
+            body = hit.body if isinstance(hit, Macro) and hit.params is None else ()
+            if len(body) == 1 and _DECIMAL.match(body[0]):
+                table.tested.add(name)
+                return int(_COMPARE[op](int(body[0]), number))
+        return Evaluator(table, bool(self.es), site).evaluate(d.rest)
+
+    @staticmethod
+    def _parse_condition(d, site: Site):
+        toks = tokenize(d.rest)
+        if d.name in ("ifdef", "ifndef"):
+            if len(toks) != 1 or not _DEFINE_NAME.match(toks[0]):
+                raise PreprocessError(f"#{d.name} needs exactly one macro name", site)
+            return ("name", toks[0])
+        if len(toks) == 3 and _DEFINE_NAME.match(toks[0]) and toks[1] in _COMPARE \
+                and _DECIMAL.match(toks[2]):
+            return ("compare", (toks[0], toks[1], int(toks[2])))
+        return ("expr", None)
 
     def _open_kept(self, frame: _Frame) -> None:
         frame.kept = True

@@ -9,6 +9,7 @@ Scans are cached by (path, mtime, size, inode): a warm preprocess reads and scan
 
 from __future__ import annotations
 
+import bisect
 import hashlib
 import os
 import re
@@ -52,7 +53,7 @@ class FileScan:
     digest: str
     pragma_once: bool = False
     guard: str | None = None           # macro of a whole-file #ifndef/#define/#endif guard
-    identifiers: frozenset = field(default=frozenset())
+    memo: dict = field(default_factory=dict, repr=False)  # per-directive parse results
 
     def site(self, line0: int, column: int | None = None) -> Site:
         return Site(self.path, line0 + 1, column)
@@ -122,6 +123,12 @@ def _logical_lines(lines: list[str]):
 
 
 def scan_text(text: str, path: str, digest: str = "") -> FileScan:
+    """Scan a decoded file; the fast path handles what real shaders contain, the rest goes slow."""
+    return _scan_fast(text, path, digest) or _scan_lines(text, path, digest)
+
+
+def _scan_lines(text: str, path: str, digest: str = "") -> FileScan:
+    """Line by line; exact for every input (continuations, comments before a '#')."""
     lines = text.split("\n")
     if lines and lines[-1] == "":
         lines.pop()  # a trailing newline ends the last line; it does not start a new one
@@ -139,10 +146,10 @@ def scan_text(text: str, path: str, digest: str = "") -> FileScan:
         nonlocal span_start
         if span_start >= 0:
             nbytes = sum(map(len, lines[span_start:end])) + (end - span_start)
-            items.append(CodeSpan(span_start, end, span_state, in_comment_before, span_blank, nbytes))
+            items.append(CodeSpan(span_start, end, span_state, state_after_last, span_blank, nbytes))
             span_start = -1
 
-    in_comment_before = False
+    state_after_last = False
     for first, count, logical in source:
         start_state = in_comment
         if not in_comment and "/" not in logical:
@@ -158,7 +165,7 @@ def scan_text(text: str, path: str, digest: str = "") -> FileScan:
                 span_start, span_state, span_blank = first, start_state, True
             if span_blank and stripped.strip():
                 span_blank = False
-            in_comment_before = in_comment
+            state_after_last = in_comment
             continue
         close_span(first)
         name = m.group(1) or ""
@@ -167,11 +174,89 @@ def scan_text(text: str, path: str, digest: str = "") -> FileScan:
         items.append(Directive(name, rest, first, count, start_state, in_comment, col))
         if name == "pragma" and rest.strip() == "once":
             pragma_once = True
-        in_comment_before = in_comment
+        state_after_last = in_comment
     close_span(len(lines))
     if in_comment:
         raise PreprocessError("unterminated /* comment (reaches the end of the file)",
                               Site(path, comment_open_line + 1))
+    scan = FileScan(path, lines, items, digest, pragma_once)
+    scan.guard = _find_guard(items)
+    return scan
+
+
+_DIRECTIVE_LINE = re.compile(r"^[ \t\f\v]*#", re.M)
+_DIRECTIVE_AFTER = re.compile(r"[ \t\f\v]*#")
+_ANY_COMMENT = re.compile(r"//[^\n]*|/\*.*?(?:\*/|\Z)", re.S)
+
+
+def _scan_fast(text: str, path: str, digest: str = "") -> FileScan | None:
+    """Whole-text regexes instead of a loop per line; None when the input needs the slow scan."""
+    if "\\\n" in text or text.endswith("\\"):
+        return None
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    size = len(text)
+    cstarts: list[int] = []
+    cends: list[int] = []
+    if "/" in text:
+        for m in _ANY_COMMENT.finditer(text):
+            g = m.group()
+            if g[1] == "*":
+                if len(g) < 4 or not g.endswith("*/"):
+                    raise PreprocessError("unterminated /* comment (reaches the end of the file)",
+                                          Site(path, text.count("\n", 0, m.start()) + 1))
+                if _DIRECTIVE_AFTER.match(text, m.end()):
+                    return None  # '/* .. */ #directive': rare, leave it to the exact scan
+            cstarts.append(m.start())
+            cends.append(m.end())
+
+    def inside(offset: int) -> bool:
+        k = bisect.bisect_left(cstarts, offset) - 1
+        return k >= 0 and cends[k] > offset
+
+    def blank(a: int, b: int) -> bool:
+        k = bisect.bisect_right(cends, a)
+        pos = a
+        while k < len(cstarts) and cstarts[k] < b:
+            if text[pos:cstarts[k]].strip():
+                return False
+            pos = max(pos, cends[k])
+            k += 1
+        return not text[pos:b].strip()
+
+    items: list = []
+    pragma_once = False
+    line = 0            # line index of `offset`
+    offset = 0          # start of the first line not yet covered by an item
+    for m in _DIRECTIVE_LINE.finditer(text):
+        hash_pos = m.end() - 1
+        if cstarts and inside(hash_pos):
+            continue
+        start = m.start()
+        dline = line + text.count("\n", offset, start)
+        if dline > line:
+            nbytes = start - offset
+            items.append(CodeSpan(line, dline, inside(offset) if cstarts else False,
+                                  inside(start) if cstarts else False, blank(offset, start), nbytes))
+        nl = text.find("\n", start)
+        end = size if nl < 0 else nl + 1
+        raw = lines[dline]
+        if "/" in raw:
+            stripped, ends_in = _strip_comments(raw, False)
+        else:
+            stripped, ends_in = raw, False
+        dm = _DIRECTIVE.match(stripped)
+        name = dm.group(1) or ""
+        rest = stripped[dm.end():]
+        items.append(Directive(name, rest, dline, 1, False, ends_in, raw.find(name) if name else -1))
+        if name == "pragma" and rest.strip() == "once":
+            pragma_once = True
+        line, offset = dline + 1, end
+    if line < len(lines):
+        nbytes = size - offset + (0 if text.endswith("\n") else 1)
+        items.append(CodeSpan(line, len(lines), inside(offset) if cstarts else False,
+                              inside(size) if cstarts else False, blank(offset, size), nbytes))
     scan = FileScan(path, lines, items, digest, pragma_once)
     scan.guard = _find_guard(items)
     return scan

@@ -1,0 +1,22 @@
+"""Benchmarks behind ``cli.py bench NAME``: each prints a table (or JSON with --json).
+
+Speed is reported as ratios against baselines measured in the same process, next to the
+error or count that says the compared runs did the same work.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+BENCHMARKS = {
+    "preprocess": "benchmarks.preprocess_bench",
+}
+
+
+def run_benchmark(name: str, argv: list[str]) -> int:
+    from shaderkit.errors import UsageError
+
+    module = BENCHMARKS.get(name)
+    if module is None:
+        raise UsageError(f"unknown benchmark {name!r} (available: {', '.join(sorted(BENCHMARKS))})")
+    return importlib.import_module(module).main(argv)
