@@ -37,7 +37,7 @@ axes = ["FOG"]
 
 SOURCES = {
     "main.vert": "void main() { gl_Position = vec4(0.0); }\n",
-    "main.frag": ('#include "lib/leaf.glsl"\n#ifdef GL_ES\nprecision highp float;\n#endif\n'
+    "main.frag": ('#ifdef GL_ES\nprecision highp float;\n#endif\n#include "lib/leaf.glsl"\n'
                   "out vec4 color;\nvoid main() {\n#if MODE == 1\n    color = vec4(leaf());\n"
                   "#elif MODE == 2\n    color = vec4(2.0);\n#else\n    color = vec4(0.0);\n#endif\n}\n"),
     "lib/leaf.glsl": "#pragma once\n// leaf\nfloat leaf() { return 0.5; }\n#if 0\nfloat dead() { return 1.0; }\n#endif\n",
@@ -175,3 +175,24 @@ def test_incremental_manifest_edit_rebuilds_only_changed_programs(project):
                                                                        "other.frag@gl330[FOG=2]"]
     # main's new FOG=2 keys reuse compiled programs; other[FOG=2] is a new text
     assert sorted(report.recompile) == ["other[FOG=2]@es300", "other[FOG=2]@gl330"]
+
+
+def test_cli_variants_build_and_check_all_variants(project, tmp_path_factory, capsys, gl_context,
+                                                    glslang_validator):
+    import json
+    from cli import main
+
+    assert main(["variants", "--root", str(project), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["programs"]["main"]["requested"] == 48 and out["programs"]["main"]["unique"] == 6
+    assert out["programs"]["main"]["dead"] == ["FOG", "UNUSED"]
+    dist = tmp_path_factory.mktemp("dist")
+    assert main(["build", "--root", str(project), "--out", str(dist), "--variants", "defaults"]) == 0
+    bundle = json.loads((dist / "manifest.json").read_text())
+    assert sorted(bundle["programs"]) == ["main", "other"]
+    assert main(["check", "--root", str(project), "--variants", "all", "--jobs", "2"]) == 0
+    capsys.readouterr()
+    _edit(project / "lib/leaf.glsl", "return 0.5;", "return undefined_thing;")
+    assert main(["check", "--root", str(project), "--variants", "all", "--format", "json"]) == 1
+    diags = json.loads(capsys.readouterr().out)
+    assert {(os.path.basename(d["path"]), d["line"]) for d in diags if d["path"]} >= {("leaf.glsl", 3)}
