@@ -49,7 +49,8 @@ def _manifest_path(root: str) -> str:
 
 
 def cmd_check(args) -> int:
-    from shaderkit.check import check_files, check_variants, find_stage_files, format_diagnostics
+    from shaderkit.check import check_files, check_variants, find_stage_files
+    from shaderkit.diagnostics import format_diagnostics
     from shaderkit.preprocess import parse_define_args
 
     if args.variants:
@@ -112,8 +113,7 @@ def cmd_build(args) -> int:
 
 def cmd_remap(args) -> int:
     from shaderkit import preprocess
-    from shaderkit.check import format_diagnostics
-    from shaderkit.diagnostics import parse_log, remap
+    from shaderkit.diagnostics import format_diagnostics, parse_log, remap
     from shaderkit.preprocess import parse_define_args
 
     unit = preprocess(args.file, include_dirs=args.include_dirs,

@@ -10,6 +10,7 @@ import importlib
 
 BENCHMARKS = {
     "preprocess": "benchmarks.preprocess_bench",
+    "variants": "benchmarks.variants_bench",
 }
 
 

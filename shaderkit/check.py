@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import re
 import sys
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
@@ -57,6 +58,17 @@ def error_diagnostic(err: ShaderSourceError, what: str = "") -> Diagnostic:
                       included_from=tuple((s.path, s.line) for s in err.included_from))
 
 
+_SUMMARY = re.compile(r"\d+ compilation errors?\.\s+No code generated\.|'' : compilation terminated"
+                      r"|Missing entry point")
+
+
+def drop_summaries(diags: list[Diagnostic]) -> list[Diagnostic]:
+    """glslang's closing lines repeat what the located errors say; keep them only if alone."""
+    located = [d for d in diags if d.line is not None and d.severity == "error"
+               and not _SUMMARY.search(d.message)]
+    return [d for d in diags if not (located and _SUMMARY.search(d.message))]
+
+
 class _Compilers:
     """Lazily created real compilers (one GL context per process)."""
 
@@ -77,10 +89,10 @@ class _Compilers:
 
     def compile(self, units: dict, target: str) -> list[Diagnostic]:
         if target.startswith("es"):
-            return self.glslang().compile(units).diagnostics
+            return drop_summaries(self.glslang().compile(units).diagnostics)
         diags = self.mesa().compile(units).diagnostics
         if not any(d.severity == "error" for d in diags):
-            second = self.glslang().compile(units).diagnostics
+            second = drop_summaries(self.glslang().compile(units).diagnostics)
             diags += [replace(d, severity="warning", message=f"glslang (second opinion): {d.message}")
                       for d in second if d.severity == "error"]
         return diags
@@ -167,12 +179,3 @@ def check_variants(manifest_path: str, which="all", targets=None, jobs: int | No
         report.checked += 1
     return report
 
-
-def format_diagnostics(diags: list[Diagnostic], fmt: str = "text") -> str:
-    from .diagnostics import format_github, format_json, format_text
-
-    if fmt == "json":
-        return format_json(diags)
-    if fmt == "github":
-        return format_github(diags)
-    return format_text(diags, color=sys.stderr.isatty())

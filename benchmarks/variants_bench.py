@@ -1,0 +1,181 @@
+"""``cli.py bench variants``: resolve, hash and compile variant matrices; one leaf edit end to end.
+
+Two matrices: the project's own ``shaders/programs.toml`` (when it exists) and a generated
+one of 1,000 variants (axes A x B x C = 10 x 10 x 10, where the fragment stage sees only A
+and B, over the include corpus of the preprocess benchmark).  The baseline for resolving is
+the naive way: preprocess every stage of every variant.  Counts (requested, unique,
+compiled) stand next to every time, so equal times can be told from equal work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+
+from benchmarks.corpus import write_corpus
+
+GENERATED_MANIFEST = """\
+targets = ["gl330"]
+[axes.A]
+values = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+[axes.B]
+values = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+[axes.C]
+values = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+[programs.bench]
+vertex = "bench.vert"
+fragment = "bench.frag"
+axes = ["A", "B", "C"]
+"""
+
+FRAG = """\
+#define FEATURE_A 1
+#define QUALITY 2
+#include "lib39.glsl"
+#include "lib38.glsl"
+out vec4 color;
+void main() {
+    float v = f39_0(0.5) + f38_0(0.25);
+#if A > 4
+    v *= 2.0;
+#endif
+    v += float(A) * 0.01 + float(B) * 0.001;
+    color = vec4(v);
+}
+"""
+
+VERT = "void main() { gl_Position = vec4(float(gl_VertexID), 0.0, 0.0, 1.0); }\n"
+
+
+def _generated_project() -> str:
+    folder = tempfile.mkdtemp(prefix="shaderkit-variants-")
+    write_corpus(folder)
+    for name, text in (("programs.toml", GENERATED_MANIFEST), ("bench.frag", FRAG), ("bench.vert", VERT)):
+        with open(os.path.join(folder, name), "w") as fh:
+            fh.write(text)
+    return os.path.join(folder, "programs.toml")
+
+
+def _compile_all(builds, ctx) -> tuple[int, float]:
+    """Compile each unique program once on Mesa; (count, seconds)."""
+    seen = {}
+    for b in builds:
+        seen.setdefault(b.program_hash, b)
+    t0 = time.perf_counter()
+    for b in seen.values():
+        kw = {f"{'vertex' if s == 'vertex' else 'fragment'}_shader": u.text for s, u in b.units.items()}
+        ctx.program(**kw).release()
+    return len(seen), time.perf_counter() - t0
+
+
+def measure_matrix(manifest_path: str, ctx, leaf: str | None) -> dict:
+    from shaderkit import Preprocessor
+    from shaderkit.build import IncrementalBuilder
+    from shaderkit.programs import load_manifest
+    from shaderkit.variants import VariantResolver
+
+    manifest = load_manifest(manifest_path)
+    t0 = time.perf_counter()
+    builder = IncrementalBuilder(manifest_path)
+    builds = builder.build()
+    for b in builds.values():
+        b.program_hash  # hashes are part of the build
+    t_resolve = time.perf_counter() - t0
+    programs = {b.program_hash for b in builds.values()}
+    texts = {u.canonical_hash for b in builds.values() for u in b.units.values()}
+    res = {"requested": len(builds), "unique_programs": len(programs), "unique_texts": len(texts),
+           "preprocess_runs": len(builder.resolver.log), "resolve_and_hash_s": t_resolve}
+
+    # baseline: every stage of every variant preprocessed and hashed, no projection, no memo
+    pp = Preprocessor([manifest.root])
+    naive_keys = [(k, t) for (k, t) in builds][: min(len(builds), 200)]
+    t0 = time.perf_counter()
+    for key, target in naive_keys:
+        prog = manifest.programs[key.program]
+        for stage in prog.stages:
+            pp.preprocess(manifest.stage_path(prog, stage), defines=key.defines, target=target).canonical_hash
+    per = (time.perf_counter() - t0) / len(naive_keys)
+    res["naive_resolve_and_hash_s"] = per * len(builds)
+    res["naive_extrapolated_from"] = len(naive_keys)
+    res["speedup_vs_naive"] = res["naive_resolve_and_hash_s"] / t_resolve
+
+    if ctx is not None:
+        n, secs = _compile_all(builds.values(), ctx)
+        res.update(compiled=n, compile_unique_s=secs)
+    if leaf:
+        with open(leaf) as fh:
+            original = fh.read()
+        try:
+            with open(leaf, "w") as fh:
+                fh.write(original.replace("0.5;", "0.625;", 1) if "0.5;" in original
+                         else original + "\nconst float bench_edit = 1.0;\n")
+            t0 = time.perf_counter()
+            report = builder.rebuild([leaf])
+            t_rebuild = time.perf_counter() - t0
+            changed = [builder.builds[k] for k in builder.builds
+                       if f"{k[0]}@{k[1]}" in set(report.recompile)]
+            res["leaf_edit"] = {"file": os.path.relpath(leaf, manifest.root), "rebuild_s": t_rebuild,
+                                "re_resolved": len([r for r in report.re_resolved if "axis scan" not in r]),
+                                "axis_scans": len([r for r in report.re_resolved if "axis scan" in r]),
+                                "variants_affected": len(report.recompile),
+                                "programs_to_compile": len(report.programs)}
+            if ctx is not None:
+                n, secs = _compile_all(changed, ctx)
+                res["leaf_edit"].update(compiled=n, compile_s=secs)
+        finally:
+            with open(leaf, "w") as fh:
+                fh.write(original)
+    return res
+
+
+def main(argv) -> int:
+    parser = argparse.ArgumentParser(prog="shaderkit bench variants")
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--root", default="shaders")
+    args = parser.parse_args(argv)
+    try:
+        from shaderkit.gl import create_context
+        ctx = create_context()
+    except Exception as err:
+        print(f"no GL context, compile times skipped: {err}", file=sys.stderr)
+        ctx = None
+    out = {}
+    gen = _generated_project()
+    out["generated_1000"] = measure_matrix(gen, ctx, os.path.join(os.path.dirname(gen), "lib00.glsl"))
+    own = os.path.join(args.root, "programs.toml")
+    if os.path.exists(own):
+        out["project"] = measure_matrix(own, ctx, None)
+    g = out["generated_1000"]
+    out["targets"] = {"resolve_1000<=0.5s": g["resolve_and_hash_s"] <= 0.5,
+                      "leaf_edit<=5ms": g["leaf_edit"]["rebuild_s"] <= 0.005}
+    os.makedirs("benchmarks/results", exist_ok=True)
+    with open("benchmarks/results/variants.json", "w") as fh:
+        json.dump(out, fh, indent=1)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    for name, r in out.items():
+        if name == "targets":
+            continue
+        print(f"[{name}] requested {r['requested']}, unique programs {r['unique_programs']}, unique texts "
+              f"{r['unique_texts']}, preprocess runs {r['preprocess_runs']}")
+        print(f"  resolve+hash {r['resolve_and_hash_s'] * 1000:.1f} ms vs naive "
+              f"{r['naive_resolve_and_hash_s'] * 1000:.1f} ms (x{r['speedup_vs_naive']:.1f})")
+        if "compiled" in r:
+            print(f"  Mesa compile+link of {r['compiled']} unique programs: {r['compile_unique_s'] * 1000:.1f} ms")
+        if "leaf_edit" in r:
+            e = r["leaf_edit"]
+            print(f"  leaf edit ({e['file']}): rebuild {e['rebuild_s'] * 1000:.2f} ms, re-resolved "
+                  f"{e['re_resolved']} text(s) + {e['axis_scans']} axis scan(s), "
+                  f"{e['programs_to_compile']} program(s) to compile"
+                  + (f", compiled in {e['compile_s'] * 1000:.1f} ms" if "compile_s" in e else ""))
+    print("targets: " + ", ".join(f"{k} {'ok' if v else 'MISSED'}" for k, v in out["targets"].items()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

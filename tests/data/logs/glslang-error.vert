@@ -1,0 +1,4 @@
+#version 330
+void main() {
+#error shading mode not supported
+}
