@@ -17,9 +17,10 @@ import json
 import os
 from dataclasses import dataclass, field
 
-from .errors import UsageError
+from .errors import ShaderkitError, UsageError
 from .preprocess import Preprocessor
 from .programs import Manifest, load_manifest
+from .source import directive_structure, identifiers
 from .variants import VariantBuild, VariantKey, VariantResolver
 
 
@@ -97,15 +98,28 @@ class IncrementalBuilder:
             for name, program in self.manifest.programs.items():
                 if old_programs.get(name) != program:
                     report.reasons[name] = "program declaration changed in the manifest"
+        code_only = set()
         for path in changed:
-            self.pp.cache.invalidate(path)
-        report.reasons.update(self.resolver.invalidate_files({p for p in changed if p != self.manifest_path}))
+            old_scan = self.pp.cache.invalidate(path)
+            if old_scan is not None and path != self.manifest_path and self._code_only_edit(old_scan, path):
+                code_only.add(path)
+        scans_before = len(self.resolver.visible)
+        report.reasons.update(self.resolver.invalidate_files(
+            {p for p in changed if p != self.manifest_path}, keep_axis_scans=code_only))
         start = len(self.resolver.log)
-        self.build()
+        if report.manifest_reloaded or len(self.resolver.visible) != scans_before:
+            self.build()  # projections may have changed: walk the whole matrix
+            touched = list(self.builds)
+        else:
+            live = {id(u) for u in self.resolver.units.values()}
+            self.builds = dict(old)
+            touched = [ident for ident, b in old.items() if any(id(u) not in live for u in b.units.values())]
+            for ident in touched:
+                self.builds[ident] = self.resolver.resolve(*ident)
         report.re_resolved = self.resolver.log[start:]
         compiled = {b.program_hash for b in old.values()}
-        for ident, b in sorted(self.builds.items(), key=lambda kv: (str(kv[0][0]), kv[0][1])):
-            prev = old.get(ident)
+        for ident in sorted(touched, key=lambda i: (str(i[0]), i[1])):
+            b, prev = self.builds[ident], old.get(ident)
             label = f"{ident[0]}@{ident[1]}"
             if b.program_hash not in compiled:
                 report.recompile.append(label)
@@ -114,6 +128,17 @@ class IncrementalBuilder:
             elif prev is not None and any(prev.units[s] is not b.units[s] for s in b.units):
                 report.unchanged.append(label)
         return report
+
+    def _code_only_edit(self, old_scan, path: str) -> bool:
+        """Same directives and no axis name gained or lost: which axes a stage sees is unchanged."""
+        try:
+            new_scan = self.pp.cache.get(path)
+        except ShaderkitError:
+            return False
+        if directive_structure(old_scan) != directive_structure(new_scan):
+            return False
+        axes = set(self.manifest.axes)
+        return not (identifiers(old_scan) ^ identifiers(new_scan)) & axes
 
 
 def write_bundle(builds: dict[tuple[VariantKey, str], VariantBuild], manifest: Manifest,

@@ -378,10 +378,24 @@ class SourceCache:
         self._scans[path] = (key, scan)
         return scan
 
-    def invalidate(self, path: str | None = None) -> None:
-        """Forget one file (or everything); resolutions are always dropped."""
+    def invalidate(self, path: str | None = None) -> FileScan | None:
+        """Forget one file (or everything); resolutions are always dropped.  Returns the old scan."""
+        self.resolutions.clear()
         if path is None:
             self._scans.clear()
-        else:
-            self._scans.pop(path, None)
-        self.resolutions.clear()
+            return None
+        old = self._scans.pop(path, None)
+        return old[1] if old else None
+
+
+_IDENTIFIER = re.compile(r"[A-Za-z_]\w*")
+
+
+def directive_structure(scan: FileScan) -> tuple:
+    """What the walk of a file decides on: its directives (and comment states around them)."""
+    return tuple((it.name, it.rest, it.starts_in_comment, it.ends_in_comment) if isinstance(it, Directive)
+                 else (it.starts_in_comment, it.ends_in_comment) for it in scan.items)
+
+
+def identifiers(scan: FileScan) -> frozenset[str]:
+    return frozenset(_IDENTIFIER.findall("\n".join(scan.lines)))

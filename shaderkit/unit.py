@@ -16,7 +16,8 @@ from functools import cached_property
 from .origin import Origin, OriginMap
 
 _COMMENTS = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
-_CANON_TOKEN = re.compile(r"[A-Za-z_]\w*|\d[\w.]*|\.\d[\w.]*|\S")
+_CANON_TOKEN = re.compile(r"[A-Za-z_]\w*|\d[\w.]*|\.\d[\w.]*|\n|\S")
+_LINE_BREAKS = re.compile(r"\s*\n\s*")
 _IDENT = re.compile(r"[A-Za-z_]\w*")
 
 
@@ -129,12 +130,8 @@ class Unit:
         if dead:
             lines = [l for k, l in enumerate(lines, 1) if k not in dead]
         body = _COMMENTS.sub(" ", "\n".join(lines).replace("\\\n", ""))
-        out = []
-        for line in body.split("\n"):
-            toks = _CANON_TOKEN.findall(line)
-            if toks:
-                out.append(" ".join(toks))
-        return "\n".join(out) + "\n"
+        # one pass in C: tokens (newlines included) joined by spaces, then blank lines folded
+        return _LINE_BREAKS.sub("\n", " ".join(_CANON_TOKEN.findall(body))).strip("\n ") + "\n"
 
     @cached_property
     def canonical_hash(self) -> str:

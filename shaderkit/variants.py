@@ -120,8 +120,12 @@ class VariantResolver:
     def matrix(self, program: Program, target: str, keys=None) -> list[VariantBuild]:
         return [self.resolve(k, target) for k in (keys if keys is not None else self.all_keys(program))]
 
-    def invalidate_files(self, paths: set[str]) -> dict[str, str]:
-        """Drop what depends on ``paths`` (read, or looked up and missing): {entry: reason}."""
+    def invalidate_files(self, paths: set[str], keep_axis_scans: set[str] = frozenset()) -> dict[str, str]:
+        """Drop what depends on ``paths`` (read, or looked up and missing): {entry: reason}.
+
+        Axis scans survive edits of ``keep_axis_scans`` (code-only edits that cannot change
+        which axes a stage sees).
+        """
         reasons = {}
         for memo, unit in list(self.units.items()):
             hit = paths & (unit.files.keys() | set(unit.probes))
@@ -129,7 +133,7 @@ class VariantResolver:
                 del self.units[memo]
                 reasons[self.describe(memo)] = "depends on " + ", ".join(sorted(map(self._rel, hit)))
         for memo, deps in list(self.visible_deps.items()):
-            if paths & deps:
+            if (paths - keep_axis_scans) & deps:
                 del self.visible[memo], self.visible_deps[memo]
         return reasons
 

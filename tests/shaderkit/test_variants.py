@@ -196,3 +196,17 @@ def test_cli_variants_build_and_check_all_variants(project, tmp_path_factory, ca
     assert main(["check", "--root", str(project), "--variants", "all", "--format", "json"]) == 1
     diags = json.loads(capsys.readouterr().out)
     assert {(os.path.basename(d["path"]), d["line"]) for d in diags if d["path"]} >= {("leaf.glsl", 3)}
+
+
+def test_code_only_edit_keeps_axis_scans_but_a_new_axis_use_does_not(project):
+    builder = IncrementalBuilder(project / "programs.toml")
+    builder.build()
+    _edit(project / "lib/leaf.glsl", "return 0.5;", "return 0.75;")
+    report = builder.rebuild([project / "lib/leaf.glsl"])
+    assert not [r for r in report.re_resolved if "axis scan" in r]
+    # now the leaf reads FOG: main.frag must see FOG, so its texts split by FOG
+    _edit(project / "lib/leaf.glsl", "return 0.75;", "return 0.75 * float(FOG);")
+    report = builder.rebuild([project / "lib/leaf.glsl"])
+    assert [r for r in report.re_resolved if "axis scan" in r] == ["main.frag@es300 (axis scan)",
+                                                                   "main.frag@gl330 (axis scan)"]
+    assert len(report.programs) == 2 * 3 * 2  # MODE x FOG per target
