@@ -104,17 +104,21 @@ class Unit:
     # -- identity ------------------------------------------------------------------------
     @cached_property
     def used_identifiers(self) -> frozenset[str]:
-        """Identifiers in the text outside comments and injected define lines, plus tested names."""
+        """Identifiers the driver will see: in the text, outside comments and injected defines.
+
+        Names that only decided conditionals we resolved are not among them: their effect is
+        already in the text, so their define line cannot change what the driver compiles.
+        """
         skip = set(self.define_lines.values())
         if skip:
             body = "\n".join(l for k, l in enumerate(self.lines, 1) if k not in skip)
         else:
             body = self.text
-        return frozenset(_IDENT.findall(_COMMENTS.sub(" ", body))) | self.tested
+        return frozenset(_IDENT.findall(_COMMENTS.sub(" ", body)))
 
     @cached_property
     def effective_defines(self) -> dict[str, str]:
-        """The injected defines that can change what this text means."""
+        """The injected defines the driver can see used (in code, kept #if, macro bodies)."""
         used = self.used_identifiers
         return {k: v for k, v in self.defines.items() if k in used}
 

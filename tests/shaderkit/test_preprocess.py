@@ -306,7 +306,8 @@ def test_effective_defines_and_canonical_hash(tmp_path):
                      "b.frag": "#version 330\n/* other note */\n#if SSAO\nfloat s;\n#endif\nint k = LEVEL;\n"})
     a = preprocess(tmp_path / "a.frag", defines={"SSAO": "0", "UNUSED": "1", "LEVEL": "2"})
     b = preprocess(tmp_path / "b.frag", defines={"SSAO": "0", "UNUSED": "7", "LEVEL": "2"})
-    assert a.effective_defines == {"SSAO": "0", "LEVEL": "2"}
+    # SSAO only decided a conditional we resolved: its define line cannot matter to the driver
+    assert a.effective_defines == {"LEVEL": "2"} and "SSAO" in a.tested
     assert a.canonical_hash == b.canonical_hash
     c = preprocess(tmp_path / "a.frag", defines={"SSAO": "0", "LEVEL": "3"})
     assert c.canonical_hash != a.canonical_hash

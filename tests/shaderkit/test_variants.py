@@ -173,8 +173,9 @@ def test_incremental_manifest_edit_rebuilds_only_changed_programs(project):
     # both programs have FOG; main's texts do not see it: only other.frag gains FOG=2
     assert [l for l in report.re_resolved if "axis scan" not in l] == ["other.frag@es300[FOG=2]",
                                                                        "other.frag@gl330[FOG=2]"]
-    # main's new FOG=2 keys reuse compiled programs; other[FOG=2] is a new text
-    assert sorted(report.recompile) == ["other[FOG=2]@es300", "other[FOG=2]@gl330"]
+    # main's new FOG=2 keys reuse compiled programs; other[FOG=2] resolves '#if FOG' like FOG=1,
+    # so its text is new but its canonical text (and program) is FOG=1's: nothing to compile
+    assert report.recompile == [] and len(builder.builds) == 2 * (3 * 3 * 4 + 3)
 
 
 def test_cli_variants_build_and_check_all_variants(project, tmp_path_factory, capsys, gl_context,

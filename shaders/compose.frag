@@ -1,0 +1,152 @@
+// compose.frag: deferred lighting: G-buffer -> final colour (REFERENCE sections 3-7).
+//
+// Per terrain pixel (position.w > 0): decode the normal, ambient occlusion from the SSAO buffer
+// (SSAO_ENABLED), shadow term from the cascades (CSM_ENABLED), the compose overlay mixed into
+// the albedo (OVERLAY_MODE 100-103 with OVERLAY_POSTSHADING 0), Blinn-Phong when phong_enabled,
+// the atmosphere along the view ray (ATMOSPHERE_TERRAIN_STEPS), max(0, colour). Then the pixel
+// is mixed with the sky buffer by the 300-600 km fade: sky pixels (w < 0) take the sky.
+// After that: the overlay when OVERLAY_POSTSHADING 1 (on every pixel, sky included, as in the
+// original), the shadow map thumbnails (overlay_shadowmaps_enabled), the height lines.
+// Overlays: 100 decoded normal * 0.5 + 0.5, 101 steepness colours, 102 the SSAO value (1 without
+// SSAO), 103 hash of the cascade index (0xFFFFFFFF without a cascade); alpha * overlay_strength.
+//
+// Uniforms: texin_albedo (RGB8), texin_position (RGBA32F), texin_normal (RG16UI),
+//           texin_atmosphere (1 x H), texin_ssao (R8, SSAO_ENABLED), shadow_map_* (CSM_ENABLED,
+//           see csm.glsl), plus the UBOs. G-buffer textures NEAREST.
+// Defines read:
+//   OVERLAY_MODE         int  default 0  acts on 100-103 (see overlay_modes.glsl)
+//   OVERLAY_POSTSHADING  int  default 0  0 before lighting, 1 after; read only with OVERLAY_MODE >= 100
+//   SSAO_ENABLED         int  default 0  0, 1
+//   CSM_ENABLED          int  default 0  0, 1
+//   SHADOW_CASCADES      int  default 4  1..4; read only with CSM_ENABLED 1 (csm.glsl)
+//   HEIGHT_LINES         int  default 0  0, 1
+//   OCTAHEDRAL_ENCODER   int  default 0  must match the geometry pass (encoder.glsl)
+//   ATMOSPHERE_TERRAIN_STEPS  int  default 10  even (atmosphere.glsl)
+// Includes: precision.glsl, overlay_modes.glsl, ubo/shared_config.glsl, ubo/camera_config.glsl,
+//           encoder.glsl, atmosphere.glsl, lighting.glsl; csm.glsl (CSM_ENABLED),
+//           overlay_steepness.glsl (101), hashing.glsl (103), height_lines.glsl (HEIGHT_LINES)
+// Drawn with screen_pass.vert.
+
+#include "precision.glsl"
+#include "overlay_modes.glsl"
+#include "ubo/shared_config.glsl"
+#include "ubo/camera_config.glsl"
+#include "encoder.glsl"
+#include "atmosphere.glsl"
+#include "lighting.glsl"
+
+#ifndef SSAO_ENABLED
+#define SSAO_ENABLED 0
+#endif
+#if SSAO_ENABLED != 0 && SSAO_ENABLED != 1
+#error SSAO_ENABLED must be 0 or 1
+#endif
+#ifndef CSM_ENABLED
+#define CSM_ENABLED 0
+#endif
+#if CSM_ENABLED != 0 && CSM_ENABLED != 1
+#error CSM_ENABLED must be 0 or 1
+#endif
+#ifndef HEIGHT_LINES
+#define HEIGHT_LINES 0
+#endif
+#if HEIGHT_LINES != 0 && HEIGHT_LINES != 1
+#error HEIGHT_LINES must be 0 or 1
+#endif
+
+#if CSM_ENABLED == 1
+#include "csm.glsl"
+#endif
+#if HEIGHT_LINES == 1
+#include "height_lines.glsl"
+#endif
+
+uniform lowp sampler2D texin_albedo;
+uniform highp sampler2D texin_position;
+uniform highp usampler2D texin_normal;
+uniform lowp sampler2D texin_atmosphere;
+#if SSAO_ENABLED == 1
+uniform lowp sampler2D texin_ssao;
+#endif
+
+in highp vec2 texcoords;
+layout(location = 0) out lowp vec4 out_color;
+
+#if OVERLAY_MODE >= 100
+#ifndef OVERLAY_POSTSHADING
+#define OVERLAY_POSTSHADING 0
+#endif
+#if OVERLAY_POSTSHADING != 0 && OVERLAY_POSTSHADING != 1
+#error OVERLAY_POSTSHADING must be 0 or 1
+#endif
+#if OVERLAY_MODE == 101
+#include "overlay_steepness.glsl"
+#elif OVERLAY_MODE == 103
+#include "hashing.glsl"
+#endif
+
+// rgb colour, a = mix weight (overlay_strength applied)
+lowp vec4 compose_overlay(highp vec3 normal, highp float dist, highp float ao, int shadow_layer) {
+#if OVERLAY_MODE == 100
+    lowp vec4 overlay = vec4(normal * 0.5 + 0.5, 1.0);
+#elif OVERLAY_MODE == 101
+    lowp vec4 overlay = overlay_steepness(normal, dist);
+#elif OVERLAY_MODE == 102
+    lowp vec4 overlay = vec4(vec3(ao), 1.0);
+#else
+    lowp vec4 overlay = vec4(color_from_id_hash(shadow_layer < 0 ? 0xFFFFFFFFu : uint(shadow_layer)), 1.0);
+#endif
+    overlay.a *= conf.overlay_strength;
+    return overlay;
+}
+#endif
+
+void main() {
+    lowp vec3 albedo = texture(texin_albedo, texcoords).rgb;
+    highp vec4 pos_dist = texture(texin_position, texcoords);
+    highp vec3 pos_cws = pos_dist.xyz;
+    highp float dist = pos_dist.w;  // negative: sky
+    highp float terrain_alpha = dist > 0.0 ? atmosphere_terrain_fade(dist) : 0.0;
+    highp vec3 normal = octahedral_decode(texture(texin_normal, texcoords).xy);
+
+    highp float ao = 1.0;
+#if SSAO_ENABLED == 1
+    ao = texture(texin_ssao, texcoords).r;
+#endif
+    int shadow_layer = -1;
+    highp vec3 shaded = vec3(0.0);
+    if (dist > 0.0) {
+        highp float shadow_term = 0.0;
+#if CSM_ENABLED == 1
+        shadow_term = csm_shadow_term(pos_cws, normal, shadow_layer);
+#endif
+#if OVERLAY_MODE >= 100
+#if OVERLAY_POSTSHADING == 0
+        lowp vec4 overlay = compose_overlay(normal, dist, ao, shadow_layer);
+        albedo = mix(albedo, overlay.rgb, overlay.a);
+#endif
+#endif
+        shaded = albedo;
+        if (conf.phong_enabled != 0u) shaded = blinn_phong(albedo, pos_cws, normal, ao, shadow_term);
+        shaded = calculate_atmospheric_light(camera.position.xyz / 1000.0, pos_cws / dist, dist / 1000.0,
+                                             shaded, ATMOSPHERE_TERRAIN_STEPS);
+        shaded = max(vec3(0.0), shaded);
+    }
+    highp vec3 colour = mix(texture(texin_atmosphere, texcoords).rgb, shaded, terrain_alpha);
+
+#if OVERLAY_MODE >= 100
+#if OVERLAY_POSTSHADING == 1
+    lowp vec4 post_overlay = compose_overlay(normal, dist, ao, shadow_layer);
+    colour = mix(colour, post_overlay.rgb, post_overlay.a);
+#endif
+#endif
+#if CSM_ENABLED == 1
+    highp float thumbnail;
+    if (conf.overlay_shadowmaps_enabled != 0u && csm_debug_thumbnails(texcoords, thumbnail))
+        colour = vec3(thumbnail);
+#endif
+#if HEIGHT_LINES == 1
+    colour = apply_height_lines(colour, pos_cws, normal, dist);
+#endif
+    out_color = vec4(colour, 1.0);
+}

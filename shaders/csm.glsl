@@ -1,0 +1,107 @@
+// csm.glsl: cascaded shadow map lookup for compose (REFERENCE section 7), as the original does it.
+//
+// Cascade = first i with view depth < cascade_planes[i + 1]; light-space position -> [0, 1];
+// slope bias max(0.05 (1 - n.(-sun_dir)), 0.005), made proportional to the distance per cascade
+// (dist / (cascade_planes[i + 1] * k), k = 50, 50, 25, 15; k / 10 closer than 500 m);
+// 3 x 3 PCF. The term fades to 1 (shadowed) from the middle of the last cascade to its far
+// plane, so as coded everything beyond the last plane (100 km) counts as shadowed: the
+// original's bug, kept on purpose. There the cascade index is -1 (the 103 overlay hashes that).
+// Shadow maps: one sampler2D per cascade (compare mode off, depth in .r; the original avoided
+// texture arrays for WebGL), GL depth range [-1, 1] -> [0, 1].
+// csm_debug_thumbnails: overlay_shadowmaps_enabled draws the maps in the left column.
+//
+// Uniforms: shadow_map_0 .. shadow_map_<SHADOW_CASCADES - 1> (sampler2D, D32F), plus the UBOs.
+// Defines read:
+//   SHADOW_CASCADES  int  default 4  1..4 (the UBO holds 4 matrices and 5 planes)
+// Includes: ubo/camera_config.glsl, ubo/shared_config.glsl, ubo/shadow_config.glsl
+#pragma once
+
+#include "ubo/camera_config.glsl"
+#include "ubo/shared_config.glsl"
+#include "ubo/shadow_config.glsl"
+
+#ifndef SHADOW_CASCADES
+#define SHADOW_CASCADES 4
+#endif
+#if SHADOW_CASCADES < 1 || SHADOW_CASCADES > 4
+#error SHADOW_CASCADES must be between 1 and 4
+#endif
+
+uniform highp sampler2D shadow_map_0;
+#if SHADOW_CASCADES > 1
+uniform highp sampler2D shadow_map_1;
+#endif
+#if SHADOW_CASCADES > 2
+uniform highp sampler2D shadow_map_2;
+#endif
+#if SHADOW_CASCADES > 3
+uniform highp sampler2D shadow_map_3;
+#endif
+
+highp float csm_sample(int layer, highp vec2 uv) {
+#if SHADOW_CASCADES > 1
+    if (layer == 1) return texture(shadow_map_1, uv).r;
+#endif
+#if SHADOW_CASCADES > 2
+    if (layer == 2) return texture(shadow_map_2, uv).r;
+#endif
+#if SHADOW_CASCADES > 3
+    if (layer == 3) return texture(shadow_map_3, uv).r;
+#endif
+    return texture(shadow_map_0, uv).r;
+}
+
+highp float csm_falloff(highp float x, highp float from, highp float to) {
+    return clamp(1.0 - (x - from) / (to - from), 0.0, 1.0);
+}
+
+// 0 lit .. 1 shadowed; layer = the cascade used, -1 beyond the last plane
+highp float csm_shadow_term(highp vec3 pos_cws, highp vec3 normal, out int layer) {
+    highp float depth_cam = abs((camera.view * vec4(pos_cws, 1.0)).z);
+    layer = -1;
+    for (int i = 0; i < SHADOW_CASCADES; ++i) {
+        if (depth_cam < shadow.cascade_planes[i + 1]) {
+            layer = i;
+            break;
+        }
+    }
+    highp float last_near = shadow.cascade_planes[SHADOW_CASCADES - 1];
+    highp float last_far = shadow.cascade_planes[SHADOW_CASCADES];
+    highp float alpha = csm_falloff(depth_cam, last_near + (last_far - last_near) / 2.0, last_far);
+    if (layer < 0) return 1.0;
+
+    highp vec4 pos_ls = shadow.light_space_view_proj_matrix[layer] * vec4(pos_cws, 1.0);
+    highp vec3 pos_ls_ndc = pos_ls.xyz / pos_ls.w * 0.5 + 0.5;
+
+    highp float bias = max(0.05 * (1.0 - dot(normal, -conf.sun_light_dir.xyz)), 0.005);
+    highp float dist = length(pos_cws);
+    highp float k = layer == 0 ? 50.0 : layer == 1 ? 50.0 : layer == 2 ? 25.0 : 15.0;
+    highp float bias_modifier = k / dist;
+    if (dist < 500.0) bias_modifier /= 10.0;
+    bias *= 1.0 / (shadow.cascade_planes[layer + 1] * bias_modifier);
+
+    highp float term = 0.0;
+    highp vec2 texel = 1.0 / shadow.shadowmap_size;
+    for (int x = -1; x <= 1; ++x) {
+        for (int y = -1; y <= 1; ++y) {
+            highp float map_depth = csm_sample(layer, pos_ls_ndc.xy + vec2(float(x), float(y)) * texel);
+            term += (pos_ls_ndc.z - bias) > map_depth ? 1.0 : 0.0;
+        }
+    }
+    term /= 9.0;
+    return mix(term, 1.0, 1.0 - alpha);
+}
+
+// overlay_shadowmaps_enabled: the cascades' depth maps stacked in the left column
+bool csm_debug_thumbnails(highp vec2 texcoords, out highp float value) {
+    value = 0.0;
+    highp float size = 1.0 / float(SHADOW_CASCADES);
+    if (texcoords.x >= size) return false;
+    for (int i = 0; i < SHADOW_CASCADES; ++i) {
+        if (texcoords.y < size * float(i + 1)) {
+            value = csm_sample(i, (texcoords - vec2(0.0, size * float(i))) / size);
+            return true;
+        }
+    }
+    return false;
+}
