@@ -132,6 +132,12 @@ def cmd_remap(args) -> int:
     return 1 if any(d.severity == "error" for d in diags) else 0
 
 
+DELEGATED = {
+    "sun": ("renderer.sun", "sun position and light direction at a place and time (LAT LON TIME)"),
+    "url": ("renderer.urlstate", "decode or encode the web build's URL scene state"),
+}
+
+
 def cmd_bench(args) -> int:
     from benchmarks import run_benchmark
 
@@ -179,7 +185,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", choices=("text", "json", "github"), default="text")
     p.set_defaults(func=cmd_remap)
 
-    p = sub.add_parser("bench", help="run a benchmark (preprocess, ...)")
+    # numpy-backed commands parse their own options (see main), so others start without numpy
+    for name, (module, text) in DELEGATED.items():
+        sub.add_parser(name, help=text, add_help=False)
+
+    p = sub.add_parser("bench", help="run a benchmark (preprocess, variants, sun, ...)")
     p.add_argument("name")
     p.add_argument("rest", nargs=argparse.REMAINDER, help="benchmark options (--json, ...)")
     p.set_defaults(func=cmd_bench)
@@ -189,8 +199,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     from shaderkit.errors import ShaderkitError
 
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
+        if argv and argv[0] in DELEGATED:
+            import importlib
+            return importlib.import_module(DELEGATED[argv[0]][0]).cli_main(argv[1:])
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except ShaderkitError as err:
         print(str(err), file=sys.stderr)

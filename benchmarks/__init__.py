@@ -11,6 +11,7 @@ import importlib
 BENCHMARKS = {
     "preprocess": "benchmarks.preprocess_bench",
     "variants": "benchmarks.variants_bench",
+    "sun": "benchmarks.sun_bench",
 }
 
 
