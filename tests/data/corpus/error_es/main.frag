@@ -1,0 +1,4 @@
+precision mediump float;
+#include "platform_check.glsl"
+out vec4 frag_color;
+void main() { frag_color = vec4(1.0); }

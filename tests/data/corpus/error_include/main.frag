@@ -1,0 +1,4 @@
+#version 330
+#include "config.glsl"
+out vec4 frag_color;
+void main() { frag_color = vec4(1.0); }

@@ -1,0 +1,3 @@
+#pragma once
+#include "b.glsl"
+float a_value() { return b_value(); }

@@ -1,0 +1,2 @@
+#pragma once
+out vec3 v_color;  // NOTE: vertex declaration

@@ -1,0 +1,2 @@
+#pragma once
+out highp float v_height;  // NOTE: vertex declaration

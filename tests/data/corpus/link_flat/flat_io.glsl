@@ -1,0 +1,2 @@
+#pragma once
+out float v_layer;  // NOTE: vertex declaration

@@ -1,0 +1,2 @@
+#pragma once
+uniform vec3 u_tint;  // NOTE: vertex declaration

@@ -1,0 +1,3 @@
+#pragma once
+#include "shared.glsl"
+float a() { return shared_value(); }

@@ -1,0 +1,4 @@
+#pragma once
+float helper() {
+    return 1.0;
+}

@@ -1,0 +1,3 @@
+#pragma once
+in vec3 position;
+#include "transform.glsl"

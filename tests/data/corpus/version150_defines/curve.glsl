@@ -1,0 +1,4 @@
+#pragma once
+float curve(float x) {
+    return pow(x, curve_gamma);  // ERROR: undeclared 'curve_gamma'
+}

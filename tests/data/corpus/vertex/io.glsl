@@ -1,0 +1,3 @@
+#pragma once
+layout(location = 0) in vec3 position;
+out float v_height;
