@@ -30,11 +30,15 @@ def cmd_preprocess(args) -> int:
 
     unit = preprocess(args.file, include_dirs=args.include_dirs,
                       defines=parse_define_args(args.defines), target=args.target)
+    if args.origin_map:  # written first: a bad path must fail before any output
+        try:
+            with open(args.origin_map, "w", encoding="utf-8") as fh:
+                json.dump(unit.to_origin_json(), fh, indent=1)
+                fh.write("\n")
+        except OSError as err:
+            print(f"shaderkit: cannot write {args.origin_map}: {err.strerror}", file=sys.stderr)
+            return 2
     sys.stdout.write(unit.text)
-    if args.origin_map:
-        with open(args.origin_map, "w", encoding="utf-8") as fh:
-            json.dump(unit.to_origin_json(), fh, indent=1)
-            fh.write("\n")
     return 0
 
 

@@ -249,10 +249,10 @@ class GlslangCompiler:
         self.timeout = timeout
 
     def compile(self, units: dict, link: bool = True) -> CompileResult:
-        """One program; its stages are linked (``-l``) when there are several."""
+        """One program, linked (``-l``): also a lone stage, so a missing ``main`` is reported."""
         _check_stages(units)
         items = list(units.items())
-        do_link = link and len(items) > 1
+        do_link = link
         results, tail, seconds = self._run(items, ["-l"] if do_link else [])
         diags = [d for r in results for d in r]
         if do_link:

@@ -175,6 +175,11 @@ class _LineModel:
         self.macro_events: list[tuple[int, str, tuple[str, ...] | None, str | None]] = []
         for k, text in enumerate(self.lines):
             if (m := _DEFINE.match(text)) and not self.in_comment[k]:
+                j = k
+                while text.endswith("\\") and j + 1 < len(self.lines):  # continued define
+                    j += 1
+                    text = text[:-1] + " " + self.lines[j]
+                m = _DEFINE.match(text)
                 params = tuple(p.strip() for p in m[3][1:-1].split(",") if p.strip()) if m[3] else None
                 body = None if m[1] == "undef" else _collapse(_mask(m[4], False)[0]).strip()
                 self.macro_events.append((k + 1, m[2], params, body))
@@ -279,13 +284,29 @@ def _expand(tokens: list[tuple[str, int]], macros: dict, off: frozenset = frozen
                 out.append((tok, at))
                 i += 1
                 continue
-        values = {p: "".join(t for t, _ in _expand(a, macros, off)).strip()
-                  for p, a in zip(params or (), args)}
-        text = "".join(values.get(t, t) for t in _tokens(body))
-        text = "".join(t for t, _ in _expand([(t, 0) for t in _tokens(text)], macros, off | {tok}))
-        out.append((text or " ", at))   # glcpp leaves one space for an empty expansion
+        values = {p: _strip_pairs(_expand(a, macros, off)) for p, a in zip(params or (), args)}
+        pieces = []  # (text, offset of each char in the line, or the call's offset)
+        for t in _tokens(body):
+            pieces.extend(values[t] if t in values else [(t, None)])
+        text = "".join(t for t, _ in pieces)
+        rescanned = "".join(t for t, _ in _expand([(t, 0) for t in _tokens(text)], macros, off | {tok}))
+        if rescanned != text or not text:  # nested expansion: no finer position than the call
+            out.append((rescanned or " ", at))   # glcpp leaves one space for an empty expansion
+        else:  # characters that came from an argument keep their own place
+            offsets = [c for t, a in pieces for c in (range(a, a + len(t)) if a is not None else [None] * len(t))]
+            out.append((text, [at if c is None else c for c in offsets]))
         i = end
     return out
+
+
+def _strip_pairs(expanded: list) -> list:
+    """An argument's expansion without outer whitespace, as (text, offset or None) pieces."""
+    pieces = [(t, a if isinstance(a, int) else None) for t, a in expanded]
+    while pieces and not pieces[0][0].strip():
+        pieces.pop(0)
+    while pieces and not pieces[-1][0].strip():
+        pieces.pop()
+    return pieces
 
 
 def _tokens(text: str) -> list[str]:
@@ -300,8 +321,11 @@ def _mesa_view(model: _LineModel, out_line: int) -> tuple[str, list[tuple[int, i
     tokens = [(" " if m[0][0] in " \t\n\r\f\v\0" else m[0], m.start()) for m in _TOKEN.finditer(masked)]
     view, vpos = [], []
     for tok, at in _expand(tokens, model.macros_at(out_line)):
-        own = masked.startswith(tok, at)              # not an expansion: chars keep their place
         view.extend(tok)
+        if isinstance(at, list):                      # an expansion with argument characters
+            vpos.extend(pos[a] for a in at)
+            continue
+        own = masked.startswith(tok, at)              # not an expansion: chars keep their place
         vpos.extend(pos[at + c] if own else pos[at] for c in range(len(tok)))
     return "".join(view), vpos, masked, pos
 

@@ -45,6 +45,7 @@ class Limits:
     max_include_depth: int = 64
     max_output_bytes: int = 16 * 1024 * 1024
     max_file_bytes: int = 4 * 1024 * 1024
+    max_includes: int = 20_000   # expansions per unit: real shaders use hundreds; bombs millions
 
 
 def parse_target(target: str | None) -> tuple[int, bool] | None:
@@ -525,6 +526,12 @@ class _Walk:
                 self.maybe_once.add(path)
             else:
                 self.once.add(path)
+        if len(self.omap.instances) > self.pp.limits.max_includes:
+            self.stack.append([path, 0])
+            msg = (f"more than {self.pp.limits.max_includes} #include expansions (an include bomb? "
+                   f"repeated includes without guards): {self._chain_text()}")
+            self.stack.pop()
+            raise LimitExceededError(msg, site)
         child_instance = self.omap.add_instance(path, instance, d.line + 1)
         self.stack.append([path, 0])
         self.on_stack.add(path)

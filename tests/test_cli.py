@@ -98,7 +98,7 @@ BAD = {
     "10000-level-chain": (_chain, "top.frag", [], 2,
                           r"f62\.glsl:1: error: include depth exceeds 64: \S*top\.frag:2 -> .* more .* -> \S*f63\.glsl$"),
     "include-bomb": (_bomb, "top.frag", [], 2,
-                     r"error: flattened output exceeds 16777216 bytes \(an include bomb\?"),
+                     r"error: more than 20000 #include expansions \(an include bomb\?"),
     "unterminated-comment": ({"top.frag": "#version 330\nfloat a;\n/* never closed\nvoid main() {}\n"},
                              "top.frag", [], 1, r"top\.frag:3: error: unterminated /\* comment"),
     "unterminated-quote-in-include": ({"top.frag": '#version 330\n#include "lib.glsl\nvoid main() {}\n'},
@@ -123,11 +123,6 @@ def make_bad(name: str, tmp: Path) -> Path:
 
 
 def _speed(name: str):
-    if name == "include-bomb":
-        return [pytest.mark.xfail(strict=False, reason=(
-            "1.4-2.4 s on the project machine (CPython 3.11): the recursive walk (_walk_file -> _directive "
-            "-> _include) spends half of it in the kernel (170k page faults) at this nesting depth; the same "
-            "bomb with b0.glsl as the top file (one level less) takes 0.5 s"))]
     return []
 
 
@@ -196,9 +191,6 @@ USAGE = {
 
 
 def _usage_marks(name: str):
-    if name == "origin-map-unwritable":
-        return [pytest.mark.xfail(strict=True, reason=(
-            "cli.py cmd_preprocess opens --origin-map without catching OSError: a traceback and exit 1"))]
     return []
 
 
@@ -374,9 +366,7 @@ def test_check_link_pair_is_two_stage_files_compiled_alone(compilers):
     assert "checked 2 text(s): 0 error(s)" in run.err
 
 
-@pytest.mark.parametrize("target", ["gl330", pytest.param("es300", marks=pytest.mark.xfail(strict=True, reason=(
-    "an empty stage file passes check for es300: glslangValidator is run without -l on a lone stage, "
-    "so the missing main() is never reported")))])
+@pytest.mark.parametrize("target", ["gl330", "es300"])
 def test_check_empty_stage_file_is_one_error(compilers, tmp_path, target):
     write(tmp_path, {"empty.frag": ""})
     run = cli("check", tmp_path / "empty.frag", "--target", target)

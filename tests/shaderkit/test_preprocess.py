@@ -311,3 +311,13 @@ def test_effective_defines_and_canonical_hash(tmp_path):
     assert a.canonical_hash == b.canonical_hash
     c = preprocess(tmp_path / "a.frag", defines={"SSAO": "0", "LEVEL": "3"})
     assert c.canonical_hash != a.canonical_hash
+
+
+def test_output_size_limit_with_few_includes(tmp_path):
+    for k in range(12):
+        (tmp_path / f"b{k}.glsl").write_text(f'#include "b{k + 1}.glsl"\n#include "b{k + 1}.glsl"\n')
+    (tmp_path / "b12.glsl").write_text("float x;\n" * 5000)  # 45 KB, 4096 copies: 184 MB
+    t0 = time.perf_counter()
+    with pytest.raises(LimitExceededError, match="flattened output exceeds 16777216 bytes"):
+        preprocess(tmp_path / "b0.glsl")
+    assert time.perf_counter() - t0 < 1.0
