@@ -494,7 +494,13 @@ class _Walk:
         hit = self.memo.get(memo_key)
         if hit is None:
             path = self._resolve(name, quoted, scan.path, site)
-            hit = self.memo[memo_key] = (path, self.cache.get(path, site))
+            try:
+                child = self.cache.get(path, site)
+            except PreprocessError as err:  # bad bytes or an open comment in the included file
+                if not err.included_from:
+                    err.included_from = (site,) + self._chain()
+                raise
+            hit = self.memo[memo_key] = (path, child)
         path, child = hit
         self.stack[-1][1] = d.line + 1
         if path in self.on_stack:
