@@ -80,13 +80,19 @@ class MacroTable:
 
     TARGET_NAMES = frozenset({"GL_ES", "__VERSION__", "GL_core_profile", "GL_compatibility_profile"})
 
-    def __init__(self, target_known: bool):
+    def __init__(self, target_known: bool, log: list | None = None):
         self.defs: dict[str, object] = {}
         self.target_known = target_known
-        self.tested: set[str] = set()
+        self.tested: list[str] = []   # names conditionals looked up, in order (a log: see memo.py)
+        self.log = log if log is not None else []   # every name looked up (the expansion memo)
 
     def lookup(self, name: str):
-        hit = self.defs.get(name)
+        self.log.append(name)
+        return self.lookup_in(self.defs, name)
+
+    def lookup_in(self, defs: dict, name: str):
+        """What ``name`` means with the definitions ``defs`` (no logging)."""
+        hit = defs.get(name)
         if hit is not None:
             return hit
         if name in self.TARGET_NAMES:
@@ -122,7 +128,7 @@ class Evaluator:
             if j >= len(tokens) or tokens[j] != ")":
                 raise PreprocessError("missing ')' after 'defined(" + name, self.site)
             j += 1
-        self.table.tested.add(name)
+        self.table.tested.append(name)
         hit = self.table.lookup(name)
         return j, (UNKNOWN if hit is UNKNOWN else int(hit is not None))
 
@@ -131,7 +137,7 @@ class Evaluator:
         name = tokens[i]
         if name in hide:
             return [name], i + 1
-        self.table.tested.add(name)
+        self.table.tested.append(name)
         hit = self.table.lookup(name)
         if hit is None:
             return [name], i + 1

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from .errors import (IncludeCycleError, IncludeEscapeError, IncludeNotFoundError,
                      LimitExceededError, PreprocessError, Site, UsageError)
 from .expr import UNKNOWN, Evaluator, Macro, MacroTable, parse_define, tokenize
+from . import memo
 from .origin import OriginMap
 from .paths import display_path
 from .source import CodeSpan, FileScan, SourceCache
@@ -104,6 +105,8 @@ class Preprocessor:
         if not 1 <= self.limits.max_include_depth <= 256:
             raise UsageError("max_include_depth must be between 1 and 256")
         self.cache = cache or SourceCache(max_file_bytes=self.limits.max_file_bytes)
+        self.expansions: dict = {}   # see memo.py: include walks to replay
+        self.walks_seen: dict = {}
         self.include_dirs = tuple(self.cache.loader.canonical(os.path.abspath(d)) for d in include_dirs)
 
     def preprocess(self, path: str, *, defines: dict | None = None, target: str | None = None,
@@ -156,6 +159,10 @@ class _Walk:
         self.version: int | None = None
         self.es: bool | None = None
         self.memo: dict = {}            # per walk: files do not change under one walk
+        self.log_names: list[str] = []  # logs for the expansion memo (memo.py)
+        self.log_once: list[str] = []
+        self.log_scans: list = []
+        self.log_probes: list[str] = []
 
     # -- output --------------------------------------------------------------------------
     def _sync_comment(self, inside: bool) -> None:
@@ -269,7 +276,7 @@ class _Walk:
 
     def _setup_macros(self, file_version, version_rest: str) -> None:
         known = self.version is not None
-        self.table = MacroTable(target_known=known)
+        self.table = MacroTable(target_known=known, log=self.log_names)
         defs = self.table.defs
         if known:
             defs["__VERSION__"] = Macro("__VERSION__", (str(self.version),), origin="target")
@@ -333,7 +340,7 @@ class _Walk:
             self._include(scan, instance, d, site)
         elif name == "define":
             macro = parse_define(d.rest, site)
-            old = self.table.defs.get(macro.name)
+            old = self.table.lookup(macro.name)
             if isinstance(old, Macro) and not old.same_definition(macro):
                 where = f"-D {macro.name}" if old.origin == "define" else (
                     "the target" if old.origin == "target" else str(old.site))
@@ -344,6 +351,7 @@ class _Walk:
             self._keep(scan, instance, d)
         elif name == "undef":
             target = d.rest.strip()
+            self.table.lookup(target)  # an input: the effect depends on whether it was defined
             self._set_macro(target, None)
             self._keep(scan, instance, d)
         elif name == "pragma" and d.rest.strip() == "once":
@@ -379,7 +387,7 @@ class _Walk:
         kind, arg = parsed
         table = self.table
         if kind == "name":  # #ifdef / #ifndef
-            table.tested.add(arg)
+            table.tested.append(arg)
             hit = table.lookup(arg)
             if hit is UNKNOWN:
                 return None
@@ -389,7 +397,7 @@ class _Walk:
             hit = table.lookup(name)
             body = hit.body if isinstance(hit, Macro) and hit.params is None else ()
             if len(body) == 1 and _DECIMAL.match(body[0]):
-                table.tested.add(name)
+                table.tested.append(name)
                 return int(_COMPARE[op](int(body[0]), number))
         return Evaluator(table, bool(self.es), site).evaluate(d.rest)
 
@@ -493,6 +501,7 @@ class _Walk:
         memo_key = (name, quoted, scan.path)
         hit = self.memo.get(memo_key)
         if hit is None:
+            probes_before = len(self.log_probes)
             path = self._resolve(name, quoted, scan.path, site)
             try:
                 child = self.cache.get(path, site)
@@ -500,8 +509,12 @@ class _Walk:
                 if not err.included_from:
                     err.included_from = (site,) + self._chain()
                 raise
-            hit = self.memo[memo_key] = (path, child)
-        path, child = hit
+            hit = self.memo[memo_key] = (path, child, tuple(self.log_probes[probes_before:]))
+        else:
+            self.log_probes.extend(hit[2])
+        path, child, _ = hit
+        self.log_scans.append((path, child))
+        self.log_once.append(path)
         self.stack[-1][1] = d.line + 1
         if path in self.on_stack:
             k = [p for p, _ in self.stack].index(path)
@@ -520,7 +533,7 @@ class _Walk:
         if guard is not None:
             hit = self.table.lookup(guard)
             if isinstance(hit, Macro):
-                self.table.tested.add(guard)
+                self.table.tested.append(guard)
                 return  # guarded and already defined: the whole file is a no-op
         self.files.setdefault(path, child.digest)
         self.sources.setdefault(path, child.lines)
@@ -538,6 +551,18 @@ class _Walk:
                    f"repeated includes without guards): {self._chain_text()}")
             self.stack.pop()
             raise LimitExceededError(msg, site)
+        memo_ok = not wrap and not self.unknown_depth and not self.out_in_comment
+        store_key = (path, self.roots, self.es, self.version, self.table.target_known)
+        if memo_ok:
+            for entry in reversed(self.pp.expansions.get(store_key, ())):
+                if memo.usable(self, entry):
+                    memo.replay(self, entry, instance, d.line + 1)
+                    return
+        # record from the second walk on: a one-off (cold) run pays nothing for the memo
+        seen = self.pp.walks_seen
+        recording = memo.Recording(self) if memo_ok and seen.get(store_key) else None
+        if memo_ok:
+            seen[store_key] = seen.get(store_key, 0) + 1
         child_instance = self.omap.add_instance(path, instance, d.line + 1)
         self.stack.append([path, 0])
         self.on_stack.add(path)
@@ -550,6 +575,8 @@ class _Walk:
             self._emit_injected(["#endif"], "pragma once guard")
         self.stack.pop()
         self.on_stack.discard(path)
+        if recording is not None:
+            memo.remember(self.pp.expansions, store_key, recording.finish(self, path, child))
 
     def _resolve(self, name: str, quoted: bool, including: str, site: Site) -> str:
         key = (name, quoted, os.path.dirname(including) if quoted else None, self.roots)
@@ -558,6 +585,7 @@ class _Walk:
         if hit is not None and loader.stat_key(hit[0]) not in (None, "dir") and all(
                 loader.stat_key(p) is None for p in hit[1]):
             self.probes.extend(hit[1])
+            self.log_probes.extend(hit[1])
             return hit[0]
         if "\0" in name:
             raise PreprocessError("NUL byte in #include file name", site, self._chain())
@@ -581,6 +609,7 @@ class _Walk:
                     f"({', '.join(self.roots)})", site, self._chain())
             self.cache.resolutions[key] = (real, tuple(probes))
             self.probes.extend(probes)
+            self.log_probes.extend(probes)
             return real
         where = ", ".join(dict.fromkeys(b for b in bases if b)) or "/"
         raise IncludeNotFoundError(f"cannot find include file \"{name}\" (searched {where})",
