@@ -136,6 +136,13 @@ def cmd_remap(args) -> int:
     return 1 if any(d.severity == "error" for d in diags) else 0
 
 
+def cmd_serve(args) -> int:
+    from server import ServerConfig, run
+
+    return run(ServerConfig(root=args.root, host=args.host, port=args.port,
+                            debounce_ms=args.debounce_ms, variants=args.variants))
+
+
 DELEGATED = {
     "sun": ("renderer.sun", "sun position and light direction at a place and time (LAT LON TIME)"),
     "url": ("renderer.urlstate", "decode or encode the web build's URL scene state"),
@@ -188,6 +195,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vendor", default=None, help="log format (default: detect per line)")
     p.add_argument("--format", choices=("text", "json", "github"), default="text")
     p.set_defaults(func=cmd_remap)
+
+    p = sub.add_parser("serve", help="hot-reload server: watch ROOT, serve revisions over HTTP")
+    p.add_argument("--root", default="shaders")
+    p.add_argument("--host", default="127.0.0.1", help="bind address (default: loopback only)")
+    p.add_argument("--port", type=int, default=5500)
+    p.add_argument("--debounce-ms", type=int, default=30, metavar="N",
+                   help="quiet time after the last file event before a rebuild")
+    p.add_argument("--variants", default="defaults", choices=("defaults", "all"),
+                   help="which variants each revision resolves (all: every combination)")
+    p.set_defaults(func=cmd_serve)
 
     # numpy-backed commands parse their own options (see main), so others start without numpy
     for name, (module, text) in DELEGATED.items():

@@ -141,11 +141,18 @@ class IncrementalBuilder:
         return not (identifiers(old_scan) ^ identifiers(new_scan)) & axes
 
 
-def write_bundle(builds: dict[tuple[VariantKey, str], VariantBuild], manifest: Manifest,
-                 out_dir: str) -> dict:
-    """Write the bundle; returns counts.  Files whose bytes are unchanged are not rewritten."""
-    root = manifest.root
-    blobs: dict[str, tuple[str, dict]] = {}
+def variant_name(key: VariantKey) -> str:
+    return ",".join(f"{k}={v}" for k, v in key.values)
+
+
+def bundle_document(builds: dict[tuple[VariantKey, str], VariantBuild], manifest: Manifest):
+    """(programs part of manifest.json, {text hash: Unit}): the bundle, in memory.
+
+    Blobs are addressed by their exact text: after a comment-only edit the program (canonical
+    hash) stays the same, but the text and its line map are new, so errors map to the lines
+    the file has now.
+    """
+    blobs: dict = {}
     programs: dict = {}
     for (key, target), build in sorted(builds.items(), key=lambda kv: (str(kv[0][0]), kv[0][1])):
         prog = manifest.programs[key.program]
@@ -153,30 +160,37 @@ def write_bundle(builds: dict[tuple[VariantKey, str], VariantBuild], manifest: M
             "stages": dict(sorted(prog.stages.items())),
             "axes": {a.name: {"values": list(a.values), "default": a.default} for a in prog.axes},
             "variants": {}})
-        variant = entry["variants"].setdefault(",".join(f"{k}={v}" for k, v in key.values), {})
         stages = {}
         for stage, unit in sorted(build.units.items()):
-            h = unit.canonical_hash
-            if h not in blobs:
-                blobs[h] = (unit.text, unit.to_origin_json(lambda p: os.path.relpath(p, root)))
-            stages[stage] = h
-        variant[target] = {"program": build.program_hash, "stages": stages}
+            blobs.setdefault(unit.text_hash, unit)
+            stages[stage] = unit.text_hash
+        entry["variants"].setdefault(variant_name(key), {})[target] = {
+            "program": build.program_hash, "stages": stages}
+    return programs, blobs
+
+
+def write_bundle(builds: dict[tuple[VariantKey, str], VariantBuild], manifest: Manifest,
+                 out_dir: str) -> dict:
+    """Write the bundle; returns counts.  Files whose bytes are unchanged are not rewritten."""
+    root = manifest.root
+    programs, units = bundle_document(builds, manifest)
     doc = {"format": "shaderkit-bundle/1", "targets": sorted({t for _, t in builds}),
            "programs": programs}
     os.makedirs(os.path.join(out_dir, "blobs"), exist_ok=True)
     os.makedirs(os.path.join(out_dir, "origins"), exist_ok=True)
     written = 0
-    for h, (text, origin) in blobs.items():
-        written += _write_if_changed(os.path.join(out_dir, "blobs", h + ".glsl"), text)
+    for h, unit in units.items():
+        origin = unit.to_origin_json(lambda p: os.path.relpath(p, root))
+        written += _write_if_changed(os.path.join(out_dir, "blobs", h + ".glsl"), unit.text)
         written += _write_if_changed(os.path.join(out_dir, "origins", h + ".json"),
                                      json.dumps(origin, sort_keys=True, separators=(",", ":")) + "\n")
     for sub, suffix in (("blobs", ".glsl"), ("origins", ".json")):
         for name in os.listdir(os.path.join(out_dir, sub)):
-            if name.endswith(suffix) and name[:-len(suffix)] not in blobs:
+            if name.endswith(suffix) and name[:-len(suffix)] not in units:
                 os.remove(os.path.join(out_dir, sub, name))  # stale from an earlier build
     written += _write_if_changed(os.path.join(out_dir, "manifest.json"),
                                  json.dumps(doc, sort_keys=True, indent=1) + "\n")
-    return {"variants": len(builds), "blobs": len(blobs), "files_written": written}
+    return {"variants": len(builds), "blobs": len(units), "files_written": written}
 
 
 def _write_if_changed(path: str, text: str) -> int:

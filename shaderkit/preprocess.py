@@ -569,7 +569,12 @@ class _Walk:
         if wrap:
             self._sync_comment(False)
             self._emit_injected([f"#ifndef {wrap}", f"#define {wrap}"], "pragma once guard")
-        self._walk_file(child, child_instance)
+        try:
+            self._walk_file(child, child_instance)
+        except PreprocessError as err:  # an error in the child itself: say how it was reached
+            if not err.included_from and err.site is not None and err.site.path == path:
+                err.included_from = self._chain()
+            raise
         if wrap:
             self._sync_comment(False)
             self._emit_injected(["#endif"], "pragma once guard")

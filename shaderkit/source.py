@@ -322,6 +322,7 @@ class MemoryLoader:
     def __init__(self, files: dict):
         self.files = {os.path.normpath(k): (v.encode() if isinstance(v, str) else v)
                       for k, v in files.items()}
+        self._keys = {k: (hashlib.sha1(v).hexdigest(), len(v), 0) for k, v in self.files.items()}
         self._dirs = {os.path.dirname(k) for k in self.files}
         for d in list(self._dirs):
             while d and d != os.path.dirname(d):
@@ -333,9 +334,9 @@ class MemoryLoader:
 
     def stat_key(self, path: str):
         path = os.path.normpath(path)
-        if path in self.files:
-            data = self.files[path]
-            return (hashlib.sha1(data).hexdigest(), len(data), 0)
+        key = self._keys.get(path)
+        if key is not None:
+            return key
         return "dir" if path in self._dirs else None
 
     def size(self, key) -> int:
@@ -377,6 +378,11 @@ class SourceCache:
         scan = scan_text(text, path, hashlib.sha1(data).hexdigest())
         self._scans[path] = (key, scan)
         return scan
+
+    def set_loader(self, loader) -> None:
+        """Read through another loader (a new snapshot); scans stay valid where keys match."""
+        self.loader = loader
+        self.resolutions.clear()
 
     def invalidate(self, path: str | None = None) -> FileScan | None:
         """Forget one file (or everything); resolutions are always dropped.  Returns the old scan."""

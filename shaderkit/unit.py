@@ -138,6 +138,11 @@ class Unit:
         return _LINE_BREAKS.sub("\n", " ".join(_CANON_TOKEN.findall(body))).strip("\n ") + "\n"
 
     @cached_property
+    def text_hash(self) -> str:
+        """Identity of the exact text (blobs): its origin map is valid for this text only."""
+        return hashlib.sha256(self.text.encode()).hexdigest()
+
+    @cached_property
     def canonical_hash(self) -> str:
         return hashlib.sha256(self.canonical_text.encode()).hexdigest()
 

@@ -1,0 +1,192 @@
+"""Building a revision from a ``Snapshot``: manifest + every variant's stage texts, in memory.
+
+The preprocessor reads through a ``MemoryLoader`` over the snapshot, never the disk, so a
+file saved during the build cannot tear it.  One ``SnapshotBuilder`` lives as long as the
+server and is used from one worker thread only: its scan cache and variant memos stay warm,
+and only what the changed files touch is preprocessed again.
+
+A failed build raises nothing: ``BuildResult.errors`` holds mapped diagnostics (file:line of
+the offending directive, include chain, source line) and ``programs`` is None.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import time
+import tomllib
+from dataclasses import dataclass, field
+
+from shaderkit.build import bundle_document, select_keys, variant_name
+from shaderkit.errors import ShaderkitError, ShaderSourceError, Site
+from shaderkit.preprocess import Preprocessor
+from shaderkit.programs import Manifest, ManifestError, parse_manifest
+from shaderkit.source import MemoryLoader, SourceCache
+from shaderkit.unit import Unit
+from shaderkit.variants import VariantBuild, VariantKey, VariantResolver, program_hash
+
+from .snapshot import Snapshot
+
+
+@dataclass
+class BuildResult:
+    snapshot: Snapshot
+    programs: dict | None                 # bundle shape (see shaderkit.build.write_bundle)
+    targets: list[str] = field(default_factory=list)
+    blobs: dict[str, Unit] = field(default_factory=dict)   # text hash -> unit
+    errors: list[dict] = field(default_factory=list)
+    has_manifest: bool = True
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.programs is not None and not self.errors
+
+
+class SnapshotBuilder:
+    def __init__(self, manifest_rel: str = "programs.toml", variants="defaults",
+                 max_errors: int = 20, max_file_bytes: int = 4 * 1024 * 1024):
+        self.manifest_rel = manifest_rel
+        self.variants = variants
+        self.max_errors = max_errors
+        self.cache = SourceCache(MemoryLoader({}), max_file_bytes=max_file_bytes)
+        self.resolver: VariantResolver | None = None
+        self.last: Snapshot | None = None     # the snapshot the memos are valid for
+
+    def build(self, snap: Snapshot) -> BuildResult:
+        start = time.perf_counter()
+        result = self._build(snap)
+        result.seconds = time.perf_counter() - start
+        return result
+
+    def _build(self, snap: Snapshot) -> BuildResult:
+        changed = snap.changed_paths(self.last)
+        self.cache.set_loader(MemoryLoader(snap.absolute()))
+        for path in changed:
+            self.cache.invalidate(path)
+        if self.resolver is not None:
+            self.resolver.invalidate_files(changed)
+        self.last = snap
+        manifest_path = os.path.join(snap.root, self.manifest_rel)
+        if self.manifest_rel not in snap.files:
+            return BuildResult(snap, {}, has_manifest=False)
+        try:
+            manifest = self._manifest(snap, manifest_path)
+        except ShaderkitError as err:
+            return BuildResult(snap, None, errors=[error_dict(err, snap)])
+        if self.resolver is None:
+            self.resolver = VariantResolver(manifest, Preprocessor([snap.root], cache=self.cache))
+        self.resolver.manifest = manifest   # memos are keyed by file and values, not program
+        builds, errors, seen = {}, [], set()
+        for program in manifest.programs.values():
+            try:
+                keys = select_keys(self.resolver, program, list(self.variants)
+                                   if isinstance(self.variants, tuple) else self.variants)
+            except ShaderkitError as err:   # a requested variant the manifest does not allow
+                errors.append(error_dict(err, snap, program=program.name))
+                continue
+            for target in sorted(manifest.targets):
+                for key in keys:
+                    try:
+                        builds[(key, target)] = self._resolve(program, key, target, errors, seen, snap)
+                    except _Failed:
+                        break   # the first error per program and target is enough to act on
+                if len(errors) >= self.max_errors:
+                    break
+        if errors:
+            return BuildResult(snap, None, errors=errors)
+        programs, blobs = bundle_document(builds, manifest)
+        return BuildResult(snap, programs, sorted(manifest.targets), blobs)
+
+    def _manifest(self, snap: Snapshot, path: str) -> Manifest:
+        try:
+            data = tomllib.loads(snap.files[self.manifest_rel].decode("utf-8"))
+        except UnicodeDecodeError:
+            raise ManifestError("not valid UTF-8", Site(path, 1)) from None
+        except tomllib.TOMLDecodeError as err:
+            m = re.search(r"\(at line (\d+), column (\d+)\)", str(err))
+            msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(err))
+            site = Site(path, int(m[1]), int(m[2])) if m else Site(path, 1)
+            raise ManifestError(f"malformed TOML: {msg}", site) from None
+        manifest = parse_manifest(data, path)
+        for program in manifest.programs.values():
+            for stage, rel in program.stages.items():
+                # parse_manifest looked at the disk; the build must agree with the snapshot
+                if os.path.normpath(rel).replace(os.sep, "/") not in snap.files:
+                    raise ManifestError(f"programs.{program.name}.{stage}: no such stage file {rel}",
+                                        Site(path, 1))
+        return manifest
+
+    def _resolve(self, program, key, target, errors, seen, snap) -> VariantBuild:
+        units = {}
+        for stage in program.stages:
+            try:
+                units[stage] = self.resolver.stage_unit(program, stage, target, key)
+            except ShaderkitError as err:
+                d = error_dict(err, snap, program=program.name, variant=variant_name(key),
+                               target=target, stage=stage)
+                if (d["location"], d["message"]) not in seen:
+                    seen.add((d["location"], d["message"]))
+                    errors.append(d)
+                raise _Failed from None
+        return VariantBuild(key, target, units, program_hash(units))
+
+
+class _Failed(Exception):
+    pass
+
+
+def rel_path(path: str | None, root: str) -> str | None:
+    if path is None:
+        return None
+    if path == root or path.startswith(root + os.sep):
+        return os.path.relpath(path, root).replace(os.sep, "/")
+    return os.path.basename(path)   # never leak absolute paths outside the root
+
+
+def source_line(snap: Snapshot, rel: str | None, line: int | None) -> str | None:
+    data = snap.files.get(rel) if rel else None
+    if data is None or not line:
+        return None
+    lines = data.decode("utf-8", "replace").splitlines()
+    return lines[line - 1] if 1 <= line <= len(lines) else None
+
+
+def error_dict(err: Exception, snap: Snapshot, **context) -> dict:
+    """A build error as a diagnostic dict (same keys as the client diagnostics)."""
+    site = getattr(err, "site", None) if isinstance(err, ShaderSourceError) else None
+    message = err.message if isinstance(err, ShaderSourceError) else str(err)
+    message = message.replace(snap.root + os.sep, "").replace(snap.root, ".")   # root-relative
+    rel = rel_path(site.path, snap.root) if site else None
+    return diagnostic_dict(
+        severity="error", message=message, path=rel, line=site.line if site else None,
+        column=site.column if site else None,
+        included_from=[(rel_path(s.path, snap.root), s.line)
+                       for s in getattr(err, "included_from", ())],
+        source_text=source_line(snap, rel, site.line if site else None),
+        kind=type(err).__name__, **context)
+
+
+def diagnostic_dict(*, severity: str, message: str, path: str | None, line: int | None,
+                    column: int | None, included_from, source_text: str | None, **extra) -> dict:
+    location = None
+    if path is not None:
+        location = f"{path}:{line}" + (f":{column}" if column else "") if line else path
+    return {"severity": severity, "message": message, "location": location, "path": path,
+            "line": line, "column": column,
+            "included_from": [{"path": p, "line": n} for p, n in included_from],
+            "source_text": source_text, **extra}
+
+
+def render_diagnostic(d: dict) -> str:
+    """Compiler style: ``path:line:col: error: message``, the source line, a caret, the chain."""
+    head = f"{d['location']}: " if d.get("location") else (
+        f"<{d['injected']}>: " if d.get("injected") else "")
+    out = [f"{head}{d['severity']}: {d['message']}"]
+    if d.get("source_text") is not None:
+        out.append("    " + d["source_text"])
+        if d.get("column"):
+            pad = "".join(c if c == "\t" else " " for c in d["source_text"][:d["column"] - 1])
+            out.append("    " + pad + "^")
+    out.extend(f"    included from {i['path']}:{i['line']}" for i in d.get("included_from", ()))
+    return "\n".join(out)

@@ -1,0 +1,83 @@
+"""``ServerConfig``: every knob of the hot-reload server, validated once, immutable."""
+
+from __future__ import annotations
+
+import ipaddress
+from dataclasses import dataclass
+
+from shaderkit.errors import ShaderkitError
+
+DEFAULT_PORT = 5500                     # the original's hot-reload base URL: http://localhost:5500/
+DEFAULT_EXTENSIONS = (".glsl", ".vert", ".frag", ".geom", ".comp", ".toml")
+# The web build runs on another origin, usually a local dev server on some port.
+DEFAULT_ORIGINS = ("http://localhost:*", "http://127.0.0.1:*", "http://[::1]:*")
+
+
+class ServerError(ShaderkitError):
+    """The server cannot start (root missing, port taken); the CLI prints it, exit code 2."""
+
+
+class ServerConfigError(ServerError, ValueError):
+    """A configuration value is out of range."""
+
+
+@dataclass(frozen=True)
+class ServerConfig:
+    root: str = "shaders"
+    host: str = "127.0.0.1"
+    port: int = DEFAULT_PORT
+    debounce_ms: int = 30
+    manifest: str = "programs.toml"          # relative to root; absent: serve files only
+    # "defaults" (one variant per program), "all" (the full matrix: seconds per edit on the
+    # project's compose.frag), or a tuple of {"program": NAME, "defines": {...}} requests
+    variants: str | tuple = "defaults"
+    allowed_origins: tuple[str, ...] = DEFAULT_ORIGINS   # "*", exact, or "http://host:*"
+    extensions: tuple[str, ...] = DEFAULT_EXTENSIONS     # files taken into a snapshot
+    watch: bool = True                       # False: rebuild only when asked (tests, one-shot)
+    # bounds
+    max_body_bytes: int = 256 * 1024
+    max_waiters: int = 256                   # open long-polls + SSE streams together
+    max_longpoll_s: float = 60.0
+    default_longpoll_s: float = 25.0
+    keep_revisions: int = 16                 # older revisions: 410 Gone
+    max_clients: int = 64                    # diagnostics kept for this many clients
+    max_reports_per_client: int = 32
+    max_file_bytes: int = 4 * 1024 * 1024
+    max_tree_bytes: int = 64 * 1024 * 1024
+    max_files: int = 4096
+    max_build_errors: int = 20
+    sse_ping_s: float = 15.0
+    write_timeout_s: float = 10.0            # a client that reads slower than this is dropped
+    settle_max_s: float = 2.0                # give up waiting for a quiet tree after this
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.port <= 65535:
+            raise ServerConfigError(f"port {self.port} is not in 0..65535")
+        if not 0 <= self.debounce_ms <= 10_000:
+            raise ServerConfigError(f"--debounce-ms {self.debounce_ms} is not in 0..10000")
+        if self.variants not in ("all", "defaults") and not (
+                isinstance(self.variants, tuple)
+                and all(isinstance(r, dict) and "program" in r for r in self.variants)):
+            raise ServerConfigError("variants must be 'all', 'defaults' or a tuple of "
+                                    "{'program': NAME, 'defines': {...}} requests")
+        for name in ("max_body_bytes", "max_waiters", "keep_revisions", "max_clients",
+                     "max_reports_per_client", "max_file_bytes", "max_tree_bytes", "max_files",
+                     "max_build_errors"):
+            if getattr(self, name) < 1:
+                raise ServerConfigError(f"{name} must be at least 1")
+        if not 0 < self.default_longpoll_s <= self.max_longpoll_s:
+            raise ServerConfigError("default_longpoll_s must be in (0, max_longpoll_s]")
+        for origin in self.allowed_origins:
+            if origin != "*" and "://" not in origin:
+                raise ServerConfigError(f"allowed origin {origin!r} is not '*' or scheme://host[:port]")
+
+    @property
+    def debounce_s(self) -> float:
+        return self.debounce_ms / 1000.0
+
+    @property
+    def loopback_only(self) -> bool:
+        try:
+            return ipaddress.ip_address(self.host).is_loopback
+        except ValueError:
+            return self.host == "localhost"

@@ -1,0 +1,156 @@
+"""Snapshots and in-memory builds: what is read, what is built, how failures are mapped."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import pytest
+
+from server.build import SnapshotBuilder, render_diagnostic
+from server.config import DEFAULT_EXTENSIONS, ServerConfig, ServerConfigError
+from server.snapshot import Unstable, read_snapshot
+from shaderkit.build import IncrementalBuilder, write_bundle
+
+from .live_support import MANIFEST, SECRET
+
+LIMITS = dict(extensions=DEFAULT_EXTENSIONS, max_file_bytes=1 << 20, max_tree_bytes=1 << 24, max_files=100)
+
+
+def snap(root, **kw):
+    return read_snapshot(str(root), **{**LIMITS, **kw})
+
+
+def test_snapshot_takes_sources_only(project):
+    for junk in ("4913", "main.frag~", ".main.frag.swp", "main.frag___jb_tmp___", "sedAbC123",
+                 ".hidden.glsl", "notes.txt"):
+        (project / junk).write_text("junk")
+    (project / ".git").mkdir()
+    (project / ".git" / "x.glsl").write_text("junk")
+    s = snap(project)
+    assert sorted(s.files) == ["lib/leaf.glsl", "main.frag", "main.vert", "other.frag", "programs.toml"]
+    assert s.digests["main.frag"] == __import__("hashlib").sha1(s.files["main.frag"]).hexdigest()
+
+
+def test_snapshot_never_follows_symlinks_out_of_the_root(project):
+    os.symlink(project.parent / "secret.glsl", project / "leak.glsl")
+    os.symlink(project.parent, project / "up")                 # a folder link: not walked
+    os.symlink(project / "lib" / "leaf.glsl", project / "alias.glsl")  # inside: fine
+    s = snap(project)
+    assert "leak.glsl" not in s.files and not any(k.startswith("up/") for k in s.files)
+    assert s.files["alias.glsl"] == s.files["lib/leaf.glsl"]
+    assert any("leak.glsl" in why for why in s.skipped)
+    assert all(SECRET not in data for data in s.files.values())
+
+
+def test_snapshot_limits(project):
+    (project / "big.glsl").write_bytes(b"x" * 2000)
+    s = snap(project, max_file_bytes=1000)
+    assert "big.glsl" not in s.files and any("big.glsl" in why for why in s.skipped)
+    with pytest.raises(OSError, match="refusing"):
+        snap(project, max_files=2)
+
+
+def test_snapshot_of_a_tree_written_just_now_is_unstable(project):
+    (project / "main.frag").write_text("void main() {}\n")
+    with pytest.raises(Unstable, match="main.frag"):
+        snap(project, quiet_ns=10**10)
+    old = time.time() - 60
+    for p in project.rglob("*"):
+        os.utime(p, (old, old))
+    assert "main.frag" in snap(project, quiet_ns=10**10).files
+
+
+def test_build_matches_the_bundle_writer(project, tmp_path):
+    """Same program table as ``cli.py build`` writes; texts are the bundle's blobs."""
+    result = SnapshotBuilder(variants="all").build(snap(project))
+    assert result.ok, result.errors
+    builder = IncrementalBuilder(str(project / "programs.toml"), variants="all")
+    write_bundle(builder.build(), builder.manifest, str(tmp_path / "dist"))
+    bundle = json.loads((tmp_path / "dist" / "manifest.json").read_text())
+    assert result.programs == bundle["programs"]
+    assert result.targets == bundle["targets"]
+    for digest, unit in result.blobs.items():
+        assert (tmp_path / "dist" / "blobs" / f"{digest}.glsl").read_text() == unit.text
+    assert set(result.programs["main"]["variants"]) == {
+        f"FOG={f},MODE={m}" for f in (0, 1) for m in (0, 1, 2)}
+
+
+def test_default_variants_only(project):
+    result = SnapshotBuilder().build(snap(project))
+    assert list(result.programs["main"]["variants"]) == ["FOG=0,MODE=0"]
+    assert set(result.programs["main"]["variants"]["FOG=0,MODE=0"]) == {"gl330", "es300"}
+
+
+def test_build_reads_the_snapshot_not_the_disk(project):
+    s = snap(project)
+    (project / "lib" / "leaf.glsl").write_text("#error changed on disk after the snapshot\n")
+    result = SnapshotBuilder().build(s)
+    assert result.ok, result.errors
+
+
+def test_rebuild_only_preprocesses_what_changed(project):
+    builder = SnapshotBuilder(variants="all")
+    builder.build(snap(project))
+    (project / "other.frag").write_text((project / "other.frag").read_text() + "// edited\n")
+    before = len(builder.resolver.log)
+    result = builder.build(snap(project))
+    assert result.ok
+    redone = builder.resolver.log[before:]
+    assert redone and all(entry.startswith("other.frag") for entry in redone)
+
+
+def test_missing_include_is_a_mapped_error(project):
+    (project / "main.frag").write_text('// a\n\n#include "nope.glsl"\nvoid main() {}\n')
+    result = SnapshotBuilder().build(snap(project))
+    assert not result.ok and result.programs is None
+    [err] = result.errors
+    assert err["location"].startswith("main.frag:3") and "nope.glsl" in err["message"]
+    assert err["source_text"] == '#include "nope.glsl"'
+    assert err["program"] == "main" and err["stage"] == "fragment" and err["variant"] == "FOG=0,MODE=0"
+    assert render_diagnostic(err).splitlines()[1] == '    #include "nope.glsl"'
+
+
+def test_error_in_an_include_names_the_chain(project):
+    (project / "lib" / "leaf.glsl").write_text('#pragma once\n#include "gone.glsl"\n')
+    result = SnapshotBuilder().build(snap(project))
+    [err] = result.errors
+    assert err["location"].startswith("lib/leaf.glsl:2")
+    assert err["included_from"] == [{"path": "main.frag", "line": 4}]
+    assert "included from main.frag:4" in render_diagnostic(err)
+    assert str(project) not in json.dumps(result.errors)      # paths are root-relative
+
+
+def test_manifest_errors_are_mapped(project):
+    (project / "programs.toml").write_text(MANIFEST.replace('values = [0, 1]\n', 'values = [0, 1\n', 1))
+    [err] = SnapshotBuilder().build(snap(project)).errors
+    assert err["path"] == "programs.toml" and err["line"] and "TOML" in err["message"]
+    (project / "programs.toml").write_text(MANIFEST.replace('"other.frag"', '"gone.frag"'))
+    [err] = SnapshotBuilder().build(snap(project)).errors
+    assert "gone.frag" in err["message"] and err["path"] == "programs.toml"
+
+
+def test_no_manifest_serves_files_only(project):
+    (project / "programs.toml").unlink()
+    result = SnapshotBuilder().build(snap(project))
+    assert result.ok and result.programs == {} and not result.has_manifest
+
+
+def test_an_include_that_appears_later_is_picked_up(project):
+    builder = SnapshotBuilder()
+    (project / "main.frag").write_text('#include "fog.glsl"\nvoid main() {}\n')
+    assert not builder.build(snap(project)).ok
+    (project / "fog.glsl").write_text("float fog() { return 1.0; }\n")
+    result = builder.build(snap(project))
+    assert result.ok, result.errors
+    texts = [result.blobs[h].text for h in result.programs["main"]["variants"]["FOG=0,MODE=0"]["es300"]["stages"].values()]
+    assert any("float fog()" in t for t in texts)
+
+
+@pytest.mark.parametrize("bad", [dict(port=70000), dict(debounce_ms=-1), dict(variants="some"),
+                                 dict(max_body_bytes=0), dict(allowed_origins=("localhost",)),
+                                 dict(default_longpoll_s=100.0)])
+def test_config_is_validated(bad):
+    with pytest.raises(ServerConfigError):
+        ServerConfig(**bad)
