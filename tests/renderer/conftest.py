@@ -1,0 +1,61 @@
+"""Fixtures for the renderer's data-layer tests: the shared real data and the embedded DEM.
+
+``../shared/data`` (relative to the project root) is optional: tests that need it skip with the
+reason when it is absent.  The embedded DEM ships with matplotlib; without it those tests skip
+locally and fail under CI=true (where it must be installed).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
+AUSTRIA_DEM = SHARED_DATA / "austria_dem_wgs84.tif"
+ALPINE_TILES = SHARED_DATA / "alpine_tiles"
+
+
+def _need(path: Path) -> Path:
+    if not path.exists():
+        pytest.skip(f"real terrain data not available: {path} is absent (../shared/data is optional)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def austria_dem_path() -> Path:
+    return _need(AUSTRIA_DEM)
+
+
+@pytest.fixture(scope="session")
+def alpine_tiles() -> Path:
+    return _need(ALPINE_TILES)
+
+
+@pytest.fixture(scope="session")
+def austria_dem(austria_dem_path):
+    from renderer.dem import read_geotiff
+
+    return read_geotiff(austria_dem_path)
+
+
+@pytest.fixture(scope="session")
+def austria_source(austria_dem):
+    from renderer.demtiles import DemTileSource
+
+    return DemTileSource(austria_dem)
+
+
+@pytest.fixture(scope="session")
+def jacksboro():
+    from renderer.dem import load_jacksboro
+    from renderer.errors import EmbeddedDemUnavailableError
+
+    try:
+        return load_jacksboro()
+    except EmbeddedDemUnavailableError as err:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"{err} (required when CI=true)", pytrace=False)
+        pytest.skip(str(err))
