@@ -81,11 +81,17 @@ class IncrementalBuilder:
 
     def build(self) -> dict[tuple[VariantKey, str], VariantBuild]:
         self.builds = {}
+        self.users: dict[int, set] = {}   # id(unit) -> the variants built from it
         for program in self.manifest.programs.values():
             for key in select_keys(self.resolver, program, self.which):
                 for target in self.targets:
-                    self.builds[(key, target)] = self.resolver.resolve(key, target)
+                    self._put((key, target), self.resolver.resolve(key, target))
         return self.builds
+
+    def _put(self, ident, build: VariantBuild) -> None:
+        self.builds[ident] = build
+        for unit in build.units.values():
+            self.users.setdefault(id(unit), set()).add(ident)
 
     def rebuild(self, changed_paths) -> RebuildReport:
         changed = sorted({os.path.realpath(p) for p in changed_paths})
@@ -111,14 +117,14 @@ class IncrementalBuilder:
             self.build()  # projections may have changed: walk the whole matrix
             touched = list(self.builds)
         else:
-            live = {id(u) for u in self.resolver.units.values()}
             self.builds = dict(old)
-            touched = [ident for ident, b in old.items() if any(id(u) not in live for u in b.units.values())]
+            touched = sorted({i for u in self.resolver.dropped for i in self.users.pop(id(u), ())},
+                             key=lambda i: (str(i[0]), i[1]))
             for ident in touched:
-                self.builds[ident] = self.resolver.resolve(*ident)
+                self._put(ident, self.resolver.resolve(*ident))
         report.re_resolved = self.resolver.log[start:]
         compiled = {b.program_hash for b in old.values()}
-        for ident in sorted(touched, key=lambda i: (str(i[0]), i[1])):
+        for ident in touched:
             b, prev = self.builds[ident], old.get(ident)
             label = f"{ident[0]}@{ident[1]}"
             if b.program_hash not in compiled:

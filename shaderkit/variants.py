@@ -64,6 +64,8 @@ class VariantResolver:
         self.visible: dict[tuple, tuple[str, ...]] = {}   # (program, stage, target) -> axes
         self.visible_deps: dict[tuple, frozenset[str]] = {}  # files and probes of that pass
         self.units: dict[tuple, Unit] = {}                # (program, stage, target, projection)
+        self.by_file: dict[str, set] = {}                 # file or probe -> unit memo keys
+        self.dropped: list[Unit] = []                     # units the last invalidation removed
         self.log: list[str] = []                          # every preprocess run, in order
 
     # -- keys ----------------------------------------------------------------------------
@@ -108,6 +110,8 @@ class VariantResolver:
             unit = self.pp.preprocess(path, target=target, defines=dict(projection))
             self.log.append(self.describe(memo))
             self.units[memo] = unit
+            for dep in (*unit.files, *unit.probes):
+                self.by_file.setdefault(dep, set()).add(memo)
         return unit
 
     def resolve(self, key: VariantKey, target: str) -> VariantBuild:
@@ -126,16 +130,19 @@ class VariantResolver:
         Axis scans survive edits of ``keep_axis_scans`` (code-only edits that cannot change
         which axes a stage sees).
         """
-        reasons = {}
-        for memo, unit in list(self.units.items()):
-            hit = paths & (unit.files.keys() | set(unit.probes))
-            if hit:
-                del self.units[memo]
-                reasons[self.describe(memo)] = "depends on " + ", ".join(sorted(map(self._rel, hit)))
+        reasons: dict[str, set] = {}
+        self.dropped = []
+        for path in paths:
+            for memo in self.by_file.pop(path, ()):
+                unit = self.units.pop(memo, None)
+                if unit is not None:
+                    self.dropped.append(unit)
+                if unit is not None or self.describe(memo) in reasons:
+                    reasons.setdefault(self.describe(memo), set()).add(self._rel(path))
         for memo, deps in list(self.visible_deps.items()):
             if (paths - keep_axis_scans) & deps:
                 del self.visible[memo], self.visible_deps[memo]
-        return reasons
+        return {k: "depends on " + ", ".join(sorted(v)) for k, v in reasons.items()}
 
     def _rel(self, path: str) -> str:
         return os.path.relpath(path, self.manifest.root)
