@@ -138,6 +138,7 @@ def measure_matrix(manifest_path: str, ctx, leaves=()) -> dict:
         finally:
             with open(leaf, "w") as fh:
                 fh.write(original)
+        builder.rebuild([leaf])  # back to a consistent state before the next measurement
     return res
 
 

@@ -13,6 +13,7 @@ must be recompiled: those whose canonical text changed.
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 from dataclasses import dataclass, field
@@ -94,6 +95,16 @@ class IncrementalBuilder:
             self.users.setdefault(id(unit), set()).add(ident)
 
     def rebuild(self, changed_paths) -> RebuildReport:
+        # latency matters here (save-to-screen): no collector pause over the whole build state
+        enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return self._rebuild(changed_paths)
+        finally:
+            if enabled:
+                gc.enable()
+
+    def _rebuild(self, changed_paths) -> RebuildReport:
         changed = sorted({os.path.realpath(p) for p in changed_paths})
         report = RebuildReport(changed)
         old = self.builds
