@@ -144,6 +144,7 @@ def cmd_serve(args) -> int:
 
 
 DELEGATED = {
+    "render": ("renderer.render", "render terrain to a PNG (embedded DEM by default; --preset, --dem, --tiles)"),
     "sun": ("renderer.sun", "sun position and light direction at a place and time (LAT LON TIME)"),
     "url": ("renderer.urlstate", "decode or encode the web build's URL scene state"),
 }

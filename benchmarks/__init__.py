@@ -12,6 +12,7 @@ BENCHMARKS = {
     "preprocess": "benchmarks.preprocess_bench",
     "variants": "benchmarks.variants_bench",
     "sun": "benchmarks.sun_bench",
+    "renderer": "benchmarks.renderer_bench",
 }
 
 

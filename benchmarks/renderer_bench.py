@@ -56,32 +56,31 @@ def _uber_handles(cache):
     return {"tile": cache.adhoc("tile_uber", tile), "compose": cache.adhoc("compose_uber", compose)}
 
 
-def _frames(pipeline, camera, settings, reps: int):
-    """Warm-up frame, then ``reps`` timed frames: (last image, median stage ms, median total ms)."""
-    pipeline.render(camera, settings)
-    stats = [pipeline.render(camera, settings) for _ in range(reps)]
-    stages = {s: statistics.median(f.stats.stages_ms.get(s, 0.0) for f in stats) for s in STAGES}
-    return stats[-1], stages, statistics.median(f.stats.total_ms for f in stats)
-
-
-def _ab_frames(pipeline, camera, settings, uber: dict, reps: int) -> dict:
-    """Variant and uber frames interleaved (ABBA...), so drift favours neither: kind -> medians."""
-    runs = {"variant": {}, "uber": uber}
-    frames = {kind: [] for kind in runs}
-    for kind, overrides in runs.items():  # warm-up
-        pipeline.overrides = overrides
-        pipeline.render(camera, settings)
+def _interleaved(pipeline, camera, runs: dict, reps: int) -> dict:
+    """Frames of several configurations, round robin with a rotating start, so drift and
+    background load favour none.  ``runs``: label -> (settings, program overrides).
+    Returns label -> (last frame, median stage ms, median frame ms)."""
+    labels = list(runs)
+    frames = {label: [] for label in labels}
+    for label in labels:  # warm-up: programs, tiles, textures
+        pipeline.overrides = runs[label][1]
+        pipeline.render(camera, runs[label][0])
     for i in range(reps):
-        for kind in (("variant", "uber") if i % 2 == 0 else ("uber", "variant")):
-            pipeline.overrides = runs[kind]
-            frames[kind].append(pipeline.render(camera, settings))
+        for label in labels[i % len(labels):] + labels[:i % len(labels)]:
+            settings, overrides = runs[label]
+            pipeline.overrides = overrides
+            frames[label].append(pipeline.render(camera, settings))
     pipeline.overrides = {}
-    return {kind: (fs[-1], {s: statistics.median(f.stats.stages_ms.get(s, 0.0) for f in fs) for s in STAGES},
-                   statistics.median(f.stats.total_ms for f in fs)) for kind, fs in frames.items()}
+    return {label: (fs[-1], {s: statistics.median(f.stats.stages_ms.get(s, 0.0) for f in fs) for s in STAGES},
+                    statistics.median(f.stats.total_ms for f in fs)) for label, fs in frames.items()}
 
 
 def _max_diff(a, b) -> int:
     return int(np.abs(a.astype(np.int16) - b.astype(np.int16)).max())
+
+
+def _diff_fraction(a, b) -> float:
+    return float((a != b).any(axis=-1).mean())
 
 
 def _rmse(a, b) -> float:
@@ -119,28 +118,27 @@ def bench_scene(ctx, source, camera, reps: int) -> dict:
         uber = _uber_handles(pipeline.cache)
         configs = [RenderSettings(overlay=m) for m in OVERLAY_NAMES] + [RenderSettings(normal_mode=0)]
         for s in configs:
-            ab = _ab_frames(pipeline, camera, s, uber, reps)
+            ab = _interleaved(pipeline, camera, {"variant": (s, {}), "uber": (s, uber)}, reps)
             (v_frame, v_stages, v_total), (u_frame, u_stages, u_total) = ab["variant"], ab["uber"]
             vg, ug = v_stages["geometry"] + v_stages["compose"], u_stages["geometry"] + u_stages["compose"]
             out["uber"].append({
                 "overlay": s.overlay, "normal_mode": s.normal_mode, "variant_ms": v_stages,
                 "uber_ms": u_stages, "variant_frame_ms": v_total, "uber_frame_ms": u_total,
                 "ratio_geometry_compose": ug / vg if vg else None,
-                "max_pixel_diff": _max_diff(v_frame.image, u_frame.image)})
-        sorted_image = None
-        for sort in ("sw_corner", "nearest", "off"):
-            frame, stages, total = _frames(pipeline, camera, RenderSettings(sort=sort), reps)
-            sorted_image = frame.image if sorted_image is None else sorted_image
+                "max_pixel_diff": _max_diff(v_frame.image, u_frame.image),
+                "pixels_differing": _diff_fraction(v_frame.image, u_frame.image)})
+        sorts = _interleaved(pipeline, camera, {k: (RenderSettings(sort=k), {})
+                                                for k in ("sw_corner", "nearest", "off")}, reps)
+        for sort, (frame, stages, total) in sorts.items():
             out["sort"].append({"sort": sort, "geometry_ms": stages["geometry"], "frame_ms": total,
-                                "max_pixel_diff": _max_diff(frame.image, sorted_image)})
-        frames = {}
-        for q in QUALITIES:
-            frame, stages, total = _frames(pipeline, camera, RenderSettings(quality=q), reps)
-            frames[q] = frame
+                                "max_pixel_diff": _max_diff(frame.image, sorts["sw_corner"][0].image),
+                                "pixels_differing": _diff_fraction(frame.image, sorts["sw_corner"][0].image)})
+        quality = _interleaved(pipeline, camera, {q: (RenderSettings(quality=q), {}) for q in QUALITIES}, reps)
+        best = quality[QUALITIES[-1]][0].image
+        for q, (frame, stages, total) in quality.items():
             out["quality"].append({"quality": q, "tiles": frame.stats.tiles, "triangles": frame.stats.triangles,
-                                   "geometry_ms": stages["geometry"], "frame_ms": total})
-        for row in out["quality"]:
-            row["rmse_vs_best"] = _rmse(frames[row["quality"]].image, frames[QUALITIES[-1]].image)
+                                   "geometry_ms": stages["geometry"], "frame_ms": total,
+                                   "rmse_vs_best": _rmse(frame.image, best)})
     finally:
         pipeline.release()
     return out
@@ -171,9 +169,10 @@ def _print(results: dict) -> None:
             p(f"    {label:<26} {r['variant_ms']['geometry']:6.1f}/{r['uber_ms']['geometry']:6.1f} "
               f"{r['variant_ms']['compose']:6.1f}/{r['uber_ms']['compose']:6.1f}   "
               f"{r['ratio_geometry_compose']:6.3f}      {r['max_pixel_diff']}")
-        p("(b) tile sort                    geometry ms   frame ms   max diff")
+        p("(b) tile sort                    geometry ms   frame ms   max diff  pixels differing")
         for r in run["sort"]:
-            p(f"    {r['sort']:<28} {r['geometry_ms']:8.1f} {r['frame_ms']:10.1f}   {r['max_pixel_diff']}")
+            p(f"    {r['sort']:<28} {r['geometry_ms']:8.1f} {r['frame_ms']:10.1f}   {r['max_pixel_diff']:5}"
+              f"     {r['pixels_differing']:.3%}")
         p("(c) quality   tiles  triangles  geometry ms  frame ms  RMSE vs q=2")
         for r in run["quality"]:
             p(f"    {r['quality']:<8} {r['tiles']:6} {r['triangles']:10} {r['geometry_ms']:11.1f} "

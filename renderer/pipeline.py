@@ -1,0 +1,335 @@
+"""The deferred frame (REFERENCE.md section 3), over programs from the ProgramCache.
+
+::
+
+    swap staged programs (frame boundary) -> UBOs (shared, camera, shadow) bound at 0/1/2
+    -> select + fetch tiles -> atmosphere into 1 x H -> [shadow cascades] -> geometry pass into
+    the G-buffer -> [SSAO + 2 blur passes] -> compose -> read back
+
+Only the programs and targets a frame's settings need are made (SSAO and shadows on demand).
+Timing: GPU timer queries mean nothing on llvmpipe, so with ``profile=True`` every stage ends
+in ``ctx.finish()`` and is timed on the CPU.  Driver work is kept apart: compile + link (in
+the cache) and the first draw of each program (llvmpipe generates code there), which runs
+once as a 1-pixel scissored warm-up draw before the pass proper.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import Camera
+from .gbuffer import Targets
+from .geo import tile_bounds
+from .gl_context import RawGL
+from .passes_geometry import TileDrawer, TileTextures
+from .program_cache import ProgramCache
+from .selection import TRIANGLES_PER_TILE, SelectionStats, select_tiles
+from .settings import RenderSettings
+from .shadows import shadow_config, ssao_kernel, ssao_noise
+from .tilesource import fetch_all
+from .uniforms import SHARED_CONFIG, UniformBuffers
+
+DEFAULT_MANIFEST = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                                "shaders", "programs.toml")
+UNIT = {"texin_albedo": 0, "texin_position": 1, "texin_normal": 2, "texin_atmosphere": 3,
+        "texin_ssao": 4, "texin_noise": 5}
+SHADOW_UNIT0 = 6
+
+
+@dataclass
+class FrameStats:
+    stages_ms: dict = field(default_factory=dict)  # ours: CPU time per stage (finish()ed if profiled)
+    total_ms: float = 0.0
+    driver_link_ms: float = 0.0                     # compile + link during this frame
+    driver_first_draw_ms: float = 0.0               # first-draw code generation during this frame
+    compiles: int = 0
+    tiles: int = 0
+    triangles: int = 0
+    uploads: int = 0
+    selection: SelectionStats | None = None
+    programs: dict = field(default_factory=dict)    # program -> hash prefix
+
+    def as_json(self) -> dict:
+        out = {k: v for k, v in self.__dict__.items() if k != "selection"}
+        out["selection"] = None if self.selection is None else self.selection.summary()
+        return out
+
+
+@dataclass
+class Frame:
+    image: np.ndarray        # (H, W, 3) uint8, top row first
+    stats: FrameStats
+    camera: Camera
+    settings: RenderSettings
+    tiles: tuple = ()
+    albedo_kinds: frozenset = frozenset()
+
+
+class Pipeline:
+    def __init__(self, ctx, source, *, manifest=DEFAULT_MANIFEST, cache: ProgramCache | None = None,
+                 profile: bool = False, tile_cache: int = 512, fetch_workers: int = 4):
+        self.ctx = ctx
+        self.source = source
+        self.gl = RawGL(ctx)
+        self._owns_cache = cache is None
+        self.cache = cache or ProgramCache(ctx, manifest)
+        self.ubos = UniformBuffers(ctx)
+        self.targets = Targets(ctx, self.gl)
+        self.textures = TileTextures(ctx, tile_cache)
+        self.drawer = TileDrawer(ctx, self.textures)
+        self.profile = profile
+        self.fetch_workers = fetch_workers
+        self._noise = None
+        self._stats: FrameStats | None = None
+        self._warm_s = 0.0
+        self.last_frame: Frame | None = None
+        self.overrides: dict = {}  # program name -> handle used instead (benchmarks: uber shaders)
+
+    # -- programs ------------------------------------------------------------------------------
+    def programs_for(self, settings: RenderSettings) -> dict:
+        """Handles for the programs this frame runs (compiled on first use only)."""
+        values = settings.axis_values()
+
+        def get(name, **extra):
+            if name in self.overrides:
+                return self.overrides[name]
+            spec = self.cache.manifest.programs[name]
+            v = {a.name: values[a.name] for a in spec.axes if a.name in values}
+            v.update(extra)
+            return self.cache.get(name, v)
+
+        handles = {"atmosphere_bg": get("atmosphere_bg"), "tile": get("tile"), "compose": get("compose")}
+        if settings.ssao:
+            handles["ssao"] = get("ssao")
+            handles["ssao_blur_0"] = get("ssao_blur", SSAO_BLUR_DIRECTION=0)
+            handles["ssao_blur_1"] = get("ssao_blur", SSAO_BLUR_DIRECTION=1)
+        if settings.csm:
+            handles["shadowmap"] = get("shadowmap")
+        return handles
+
+    # -- tiles ---------------------------------------------------------------------------------
+    def select(self, camera: Camera, settings: RenderSettings):
+        sort = "sw_corner" if settings.sort == "off" else settings.sort
+        selection = select_tiles(camera, quality=settings.quality, source=self.source, sort=sort,
+                                 max_tiles=settings.max_tiles)
+        ids = list(selection.tiles)
+        if settings.sort == "off":  # the unsorted baseline: a seeded random order
+            np.random.default_rng(0).shuffle(ids)
+        fetched = fetch_all(self.source, ids, workers=self.fetch_workers)
+        if getattr(self.source, "coverage", None) is None and any(d.empty for d in fetched.values()):
+            ids, fetched = self._fall_back(ids, fetched, camera)
+        return selection, [fetched[t] for t in ids if not fetched[t].empty]
+
+    def _fall_back(self, ids, fetched, camera):
+        """Tile folders and servers may lack zooms: draw the nearest ancestor that exists instead
+        of a hole, and none of its descendants (as the original does while children load).
+        Sources that declare a coverage (DEMs) are complete: an empty tile there has no data."""
+        def fetch(tile):
+            if tile not in fetched:
+                fetched[tile] = self.source.fetch(tile)
+            return fetched[tile]
+
+        def under(tile, ancestor):
+            shift = tile.z - ancestor.z
+            return shift > 0 and (tile.x >> shift, tile.y >> shift) == (ancestor.x, ancestor.y)
+
+        drawn = {t for t in ids if not fetched[t].empty}
+        for tile in (t for t in ids if fetched[t].empty):
+            if any(under(tile, d) for d in drawn):
+                continue  # an ancestor already stands in
+            ancestor = tile
+            while ancestor.z > 0 and fetch(ancestor).empty:
+                ancestor = ancestor.parent()
+            if not fetch(ancestor).empty:  # else no data anywhere above: a true hole
+                drawn = {t for t in drawn if not under(t, ancestor)} | {ancestor}
+        eye = camera.position
+
+        def sw_distance(tile):
+            b = tile_bounds(tile)
+            return math.hypot(b.xmin - eye[0], b.ymin - eye[1])
+        return sorted(drawn, key=sw_distance), fetched
+
+    # -- timing --------------------------------------------------------------------------------
+    @contextmanager
+    def _stage(self, name: str):
+        warm_before = self._warm_s
+        start = time.perf_counter()
+        yield
+        if self.profile:
+            self.ctx.finish()
+        spent = time.perf_counter() - start - (self._warm_s - warm_before)
+        self._stats.stages_ms[name] = self._stats.stages_ms.get(name, 0.0) + spent * 1e3
+
+    def _warm(self, handle, fbo, draw) -> None:
+        """First draw of a program: 1 pixel, timed as driver work (pass output is redrawn)."""
+        if not handle.needs_warmup:
+            return
+        fbo.use()
+        self.ctx.finish()
+        start = time.perf_counter()
+        self.ctx.scissor = (0, 0, 1, 1)
+        draw()
+        self.ctx.finish()
+        self.ctx.scissor = None
+        seconds = time.perf_counter() - start
+        handle.record_first_draw(seconds)
+        self._warm_s += seconds
+
+    def _screen(self, handle, fbo, textures: dict, **uniforms) -> None:
+        import moderngl
+
+        def draw():
+            for unit, texture in textures.items():
+                texture.use(unit)
+            handle.set(**uniforms)
+            handle.vertex_array(None).render(moderngl.TRIANGLES, vertices=3)
+
+        self.ctx.disable(moderngl.DEPTH_TEST)  # the screen triangle sits at z = 1
+        self._warm(handle, fbo, draw)
+        fbo.use()
+        draw()
+
+    # -- the frame -----------------------------------------------------------------------------
+    def render(self, camera: Camera, settings: RenderSettings | None = None) -> Frame:
+        import moderngl
+
+        settings = settings or RenderSettings()
+        ctx = self.ctx
+        stats = self._stats = FrameStats()
+        before = self.cache.stats.as_json()
+        self._warm_s = 0.0
+        start = time.perf_counter()
+        self.cache.swap()
+        self.targets.ensure(camera.viewport)
+        t = self.targets
+        handles = self.programs_for(settings)
+        stats.programs = {k: h.program_hash[:12] for k, h in handles.items()}
+
+        with self._stage("uniforms"):
+            shared = self.ubos.update("shared_config", settings.shared_config())
+            self.ubos.update("camera_config", camera.camera_config())
+            if settings.csm:
+                light = SHARED_CONFIG.unpack(shared)["sun_light_dir"]
+                self.ubos.update("shadow_config", shadow_config(
+                    camera, light, settings.shadow_cascades, settings.shadow_map_size))
+            self.ubos.bind()
+        with self._stage("select"):
+            selection, tiles = self.select(camera, settings)
+        uploads = self.textures.uploads
+        with self._stage("upload"):
+            kinds = frozenset(self.textures.get(data)[2] for data in tiles)
+        stats.uploads = self.textures.uploads - uploads
+        stats.selection = selection.stats
+        stats.tiles = len(tiles)
+        stats.triangles = TRIANGLES_PER_TILE * len(tiles)
+
+        with self._stage("atmosphere"):
+            self._screen(handles["atmosphere_bg"], t.sky.fbo, {})
+        shadow_textures = {}
+        if settings.csm:
+            with self._stage("shadows"):
+                maps = t.ensure_shadows(settings.shadow_map_size, settings.shadow_cascades)
+                self._shadows(handles["shadowmap"], maps, tiles, camera)
+                shadow_textures = {SHADOW_UNIT0 + i: tex for i, tex in enumerate(maps.textures)}
+        with self._stage("geometry"):
+            self._geometry(handles["tile"], tiles, camera)
+        g = t.gbuffer
+        ssao_texture = None
+        if settings.ssao:
+            with self._stage("ssao"):
+                ssao_texture = self._ssao(handles, settings)
+        with self._stage("compose"):
+            textures = {UNIT["texin_albedo"]: g["albedo"], UNIT["texin_position"]: g["position"],
+                        UNIT["texin_normal"]: g["normal"], UNIT["texin_atmosphere"]: t.sky.texture}
+            if ssao_texture is not None:
+                textures[UNIT["texin_ssao"]] = ssao_texture
+            textures.update(shadow_textures)
+            samplers = {name: unit for name, unit in UNIT.items()}
+            samplers.update({f"shadow_map_{i}": SHADOW_UNIT0 + i for i in range(4)})
+            self._screen(handles["compose"], t.output.fbo, textures, **samplers)
+        with self._stage("readback"):
+            image = t.output.read_rgb()
+        stats.total_ms = (time.perf_counter() - start) * 1e3
+        after = self.cache.stats.as_json()
+        stats.driver_link_ms = (after["link_seconds"] - before["link_seconds"]) * 1e3
+        stats.driver_first_draw_ms = (after["first_draw_seconds"] - before["first_draw_seconds"]) * 1e3
+        stats.compiles = after["compiles"] - before["compiles"]
+        ctx.disable(moderngl.DEPTH_TEST)
+        frame = Frame(image, stats, camera, settings, tuple(d.tile for d in tiles), kinds)
+        self.last_frame = frame
+        return frame
+
+    def _geometry(self, handle, tiles, camera) -> None:
+        import moderngl
+
+        g = self.targets.gbuffer
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.depth_func = "<"
+        if tiles:
+            self._warm(handle, g.fbo, lambda: self.drawer.draw(handle, tiles, camera.position, limit=1))
+        g.clear()
+        g.fbo.use()
+        self.drawer.draw(handle, tiles, camera.position)
+
+    def _shadows(self, handle, maps, tiles, camera) -> None:
+        import moderngl
+
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.depth_func = "<"
+        for layer, fbo in enumerate(maps.fbos):
+            handle.set(current_layer=layer)
+            if tiles:
+                self._warm(handle, fbo, lambda: self.drawer.draw(handle, tiles, camera.position, limit=1))
+            fbo.use()
+            fbo.clear(depth=1.0)
+            self.drawer.draw(handle, tiles, camera.position)
+
+    def _ssao(self, handles, settings):
+        g = self.targets.gbuffer
+        first, second = self.targets.ensure_ssao()
+        if self._noise is None:
+            import moderngl
+
+            self._noise = self.ctx.texture((4, 4), 3, ssao_noise().tobytes(), dtype="f4")
+            self._noise.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        ssao = handles["ssao"]
+        samples = ssao.program.get("samples", None)
+        if samples is not None:
+            samples.write(ssao_kernel(settings.ssao_kernel).tobytes())
+        self._screen(ssao, first.fbo, {UNIT["texin_position"]: g["position"], UNIT["texin_normal"]: g["normal"],
+                                       UNIT["texin_noise"]: self._noise},
+                     texin_position=UNIT["texin_position"], texin_normal=UNIT["texin_normal"],
+                     texin_noise=UNIT["texin_noise"])
+        self._screen(handles["ssao_blur_0"], second.fbo, {UNIT["texin_ssao"]: first.texture},
+                     texin_ssao=UNIT["texin_ssao"])
+        self._screen(handles["ssao_blur_1"], first.fbo, {UNIT["texin_ssao"]: second.texture},
+                     texin_ssao=UNIT["texin_ssao"])
+        return first.texture
+
+    # -- read-back -----------------------------------------------------------------------------
+    def pick(self, x: int, y: int):
+        """The world point under pixel (x, y) (top-left origin) of the last frame."""
+        from .picking import pick
+
+        frame = self.last_frame
+        if frame is None:
+            from .errors import UsageError
+            raise UsageError("nothing rendered yet: render a frame before picking")
+        code = self.targets.gbuffer.read_distance_code(x, y)
+        return pick(frame.camera, frame.camera.pixel_to_ndc(x + 0.5, y + 0.5), code)
+
+    def release(self) -> None:
+        self.targets.release()
+        self.textures.release()
+        self.drawer.release()
+        self.ubos.release()
+        if self._noise is not None:
+            self._noise.release()
+        if self._owns_cache:
+            self.cache.release()

@@ -1,0 +1,120 @@
+"""Golden images for the renderer tests: one tolerance table, diffs to tests/output/ on failure.
+
+``SHADERKIT_REGEN_GOLDENS=1 pytest tests/renderer`` rewrites the goldens from this machine's
+renders (then check the PNGs by eye before committing them).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
+OUTPUT_DIR = Path(__file__).resolve().parents[1] / "output"
+REGENERATE = os.environ.get("SHADERKIT_REGEN_GOLDENS") == "1"
+
+# golden name -> (per-channel tolerance in 1/255 steps, allowed fraction of pixels beyond it).
+# llvmpipe is deterministic run to run; the slack covers other Mesa/LLVM versions (rounding
+# in the atmosphere's 1000-step integral, rasteriser edge rules at tile seams).
+TOLERANCES = {
+    "default": (6, 0.005),
+    "austria_grossglockner": (6, 0.005),
+    "austria_karwendel": (6, 0.005),
+    "overlays": (8, 0.01),    # id-hash overlays flip whole triangles at seams
+    "normal_mode_fragment": (8, 0.01),
+}
+
+
+def load_golden(name: str) -> np.ndarray | None:
+    path = GOLDEN_DIR / f"{name}.png"
+    if not path.exists():
+        return None
+    return np.asarray(Image.open(path).convert("RGB"))
+
+
+def compare(actual: np.ndarray, expected: np.ndarray, tolerance: int) -> tuple[float, int]:
+    """(fraction of pixels with a channel off by more than ``tolerance``, max channel error)."""
+    diff = np.abs(actual.astype(np.int16) - expected.astype(np.int16))
+    bad = (diff > tolerance).any(axis=-1)
+    return float(bad.mean()), int(diff.max())
+
+
+def _write_diff(name: str, actual: np.ndarray, expected: np.ndarray | None) -> Path:
+    OUTPUT_DIR.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(actual).save(OUTPUT_DIR / f"{name}.actual.png")
+    if expected is not None and expected.shape == actual.shape:
+        Image.fromarray(expected).save(OUTPUT_DIR / f"{name}.expected.png")
+        diff = np.abs(actual.astype(np.int16) - expected.astype(np.int16)).max(axis=-1)
+        scaled = np.clip(diff * 8, 0, 255).astype(np.uint8)
+        Image.fromarray(scaled).save(OUTPUT_DIR / f"{name}.diff.png")
+    return OUTPUT_DIR
+
+
+def check_golden(name: str, actual: np.ndarray, table_key: str | None = None) -> None:
+    tolerance, allowed = TOLERANCES[table_key or name]
+    if REGENERATE:
+        GOLDEN_DIR.mkdir(parents=True, exist_ok=True)
+        Image.fromarray(actual).save(GOLDEN_DIR / f"{name}.png", optimize=True)
+        return
+    expected = load_golden(name)
+    if expected is None:
+        where = _write_diff(name, actual, None)
+        pytest.fail(f"no golden {name}.png (render written to {where}); "
+                    "regenerate with SHADERKIT_REGEN_GOLDENS=1", pytrace=False)
+    if expected.shape != actual.shape:
+        where = _write_diff(name, actual, expected)
+        pytest.fail(f"{name}: size {actual.shape} != golden {expected.shape} (see {where})", pytrace=False)
+    fraction, worst = compare(actual, expected, tolerance)
+    if fraction > allowed:
+        where = _write_diff(name, actual, expected)
+        pytest.fail(f"{name}: {fraction:.2%} of pixels differ by more than {tolerance}/255 "
+                    f"(allowed {allowed:.2%}, worst {worst}); actual/expected/diff in {where}",
+                    pytrace=False)
+
+
+# -- fixtures shared by the pipeline tests (imported into each test module) ------------------------
+SMALL = (160, 90)
+
+
+@pytest.fixture
+def gl_ok(gl_context):
+    """Every GL test starts and ends without a pending GL error."""
+    assert gl_context.error == "GL_NO_ERROR"
+    yield gl_context
+    assert gl_context.error == "GL_NO_ERROR"
+
+
+@pytest.fixture(scope="session")
+def shared_cache(gl_context):
+    from renderer.pipeline import DEFAULT_MANIFEST
+    from renderer.program_cache import ProgramCache
+
+    cache = ProgramCache(gl_context, DEFAULT_MANIFEST)
+    yield cache
+    cache.release()
+
+
+@pytest.fixture(scope="session")
+def embedded_source(jacksboro):
+    from renderer.demtiles import DemTileSource
+
+    return DemTileSource(jacksboro)
+
+
+@pytest.fixture(scope="session")
+def embedded_pipeline(gl_context, shared_cache, embedded_source):
+    from renderer.pipeline import Pipeline
+
+    pipeline = Pipeline(gl_context, embedded_source, cache=shared_cache)
+    yield pipeline
+    pipeline.release()  # leaves the session cache alone
+
+
+def default_camera(size=SMALL):
+    from renderer.presets import DEFAULT_PRESET, preset_camera
+
+    return preset_camera(DEFAULT_PRESET, size)
