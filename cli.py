@@ -145,6 +145,7 @@ def cmd_serve(args) -> int:
 
 DELEGATED = {
     "render": ("renderer.render", "render terrain to a PNG (embedded DEM by default; --preset, --dem, --tiles)"),
+    "profile": ("renderer.profiler", "frame profiler: per-stage timers over N frames, table and PNG chart"),
     "sun": ("renderer.sun", "sun position and light direction at a place and time (LAT LON TIME)"),
     "url": ("renderer.urlstate", "decode or encode the web build's URL scene state"),
 }

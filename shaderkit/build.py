@@ -120,12 +120,11 @@ class IncrementalBuilder:
             old_scan = self.pp.cache.invalidate(path)
             if old_scan is not None and path != self.manifest_path and self._code_only_edit(old_scan, path):
                 code_only.add(path)
-        scans_before = len(self.resolver.visible)
         report.reasons.update(self.resolver.invalidate_files(
             {p for p in changed if p != self.manifest_path}, keep_axis_scans=code_only))
         start = len(self.resolver.log)
-        if report.manifest_reloaded or len(self.resolver.visible) != scans_before:
-            self.build()  # projections may have changed: walk the whole matrix
+        if report.manifest_reloaded:
+            self.build()  # the keys themselves may have changed: walk the whole matrix
             touched = list(self.builds)
         else:
             self.builds = dict(old)

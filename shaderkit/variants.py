@@ -56,16 +56,24 @@ def program_hash(units: dict) -> str:
 
 
 class VariantResolver:
-    """Resolves variants of a manifest's programs; memoises per stage and visible axes."""
+    """Resolves variants of a manifest's programs by a decision tree over the axes a stage sees.
+
+    A node is (stage file, target, axis names, values assigned so far): its scan preprocesses
+    the file with the assigned values and every other axis unknown, and lists the unassigned
+    axes the text still uses.  Assigning them one at a time (in manifest order) reaches a leaf
+    where none is left: that scan's text is the stage text for every key on the path.  So an
+    axis that only matters under another's value (OVERLAY_POSTSHADING under OVERLAY_MODE >= 100)
+    is never enumerated where it cannot matter.
+    """
 
     def __init__(self, manifest: Manifest, preprocessor: Preprocessor | None = None):
         self.manifest = manifest
         self.pp = preprocessor or Preprocessor([manifest.root])
-        self.visible: dict[tuple, tuple[str, ...]] = {}   # (program, stage, target) -> axes
-        self.visible_deps: dict[tuple, frozenset[str]] = {}  # files and probes of that pass
-        self.units: dict[tuple, Unit] = {}                # (program, stage, target, projection)
-        self.by_file: dict[str, set] = {}                 # file or probe -> unit memo keys
-        self.dropped: list[Unit] = []                     # units the last invalidation removed
+        self.nodes: dict[tuple, tuple[str, ...]] = {}      # node -> axes still visible
+        self.node_deps: dict[tuple, frozenset[str]] = {}   # files and probes of its scan
+        self.units: dict[tuple, Unit] = {}                # (path, target, assigned) -> leaf text
+        self.by_file: dict[str, set] = {}                 # file or probe -> leaf keys
+        self.dropped: list[Unit] = []                     # leaves the last invalidation removed
         self.log: list[str] = []                          # every preprocess run, in order
 
     # -- keys ----------------------------------------------------------------------------
@@ -85,34 +93,49 @@ class VariantResolver:
     # Memo keys name the stage FILE, not the program: a text depends only on the file, the
     # target and the values of the axes it sees, so programs sharing a stage share its texts
     # and a manifest edit keeps every text whose inputs did not change.
-    def visible_axes(self, program: Program, stage: str, target: str) -> tuple[str, ...]:
-        """Axes the stage's text can depend on: found by a pass with every axis unknown."""
-        path = self.manifest.stage_path(program, stage)
-        axes = [a for a in program.axes if a.applies_to(target)]
-        memo = (path, target, tuple(a.name for a in axes))
-        hit = self.visible.get(memo)
-        if hit is None:
-            unit = self.pp.preprocess(path, target=target, defines={a.name: a.default for a in axes},
-                                      unknown=[a.name for a in axes])
-            self.log.append(f"{self._rel(path)}@{target} (axis scan)")
-            used = unit.used_identifiers
-            hit = self.visible[memo] = tuple(sorted(a.name for a in axes if a.name in used))
-            self.visible_deps[memo] = frozenset(unit.files) | frozenset(unit.probes)
-        return hit
-
     def stage_unit(self, program: Program, stage: str, target: str, key: VariantKey) -> Unit:
-        values = key.defines
         path = self.manifest.stage_path(program, stage)
-        projection = tuple((name, values[name]) for name in self.visible_axes(program, stage, target))
-        memo = (path, target, projection)
-        unit = self.units.get(memo)
-        if unit is None:
-            unit = self.pp.preprocess(path, target=target, defines=dict(projection))
-            self.log.append(self.describe(memo))
-            self.units[memo] = unit
+        names = tuple(a.name for a in program.axes if a.applies_to(target))
+        values = key.defines
+        assigned: tuple = ()
+        while True:
+            node = (path, target, names, assigned)
+            visible = self.nodes.get(node)
+            if visible is None or (not visible and (path, target, assigned) not in self.units):
+                visible = self._scan(node)
+            if not visible:
+                return self.units[(path, target, assigned)]
+            assigned = tuple(sorted(assigned + ((visible[0], values[visible[0]]),)))
+
+    def _scan(self, node: tuple) -> tuple[str, ...]:
+        path, target, names, assigned = node
+        known = dict(assigned)
+        rest = [n for n in names if n not in known]
+        unit = self.pp.preprocess(path, target=target, defines=known, unknown=rest)
+        used = unit.used_identifiers
+        visible = tuple(n for n in rest if n in used)
+        self.nodes[node] = visible
+        self.node_deps[node] = frozenset(unit.files) | frozenset(unit.probes)
+        leaf = (path, target, assigned)
+        if visible:
+            self.log.append(self.describe(leaf) + " (axis scan)")
+        else:
+            self.units[leaf] = unit
             for dep in (*unit.files, *unit.probes):
-                self.by_file.setdefault(dep, set()).add(memo)
-        return unit
+                self.by_file.setdefault(dep, set()).add(leaf)
+            self.log.append(self.describe(leaf))
+        return visible
+
+    def visible_axes(self, program: Program, stage: str, target: str) -> tuple[str, ...]:
+        """Every axis some variant of the stage can see (the union over the tree)."""
+        seen: set[str] = set()
+        for key in self.all_keys(program):
+            self.stage_unit(program, stage, target, key)
+        path = self.manifest.stage_path(program, stage)
+        for (p, t, _, assigned), visible in self.nodes.items():
+            if p == path and t == target:
+                seen.update(visible)
+        return tuple(sorted(seen))
 
     def resolve(self, key: VariantKey, target: str) -> VariantBuild:
         program = self.manifest.programs.get(key.program)
@@ -127,29 +150,30 @@ class VariantResolver:
     def invalidate_files(self, paths: set[str], keep_axis_scans: set[str] = frozenset()) -> dict[str, str]:
         """Drop what depends on ``paths`` (read, or looked up and missing): {entry: reason}.
 
-        Axis scans survive edits of ``keep_axis_scans`` (code-only edits that cannot change
-        which axes a stage sees).
+        Tree nodes survive edits of ``keep_axis_scans`` (code-only edits that cannot change
+        which axes a stage sees); their leaves' texts are scanned again.
         """
         reasons: dict[str, set] = {}
         self.dropped = []
         for path in paths:
-            for memo in self.by_file.pop(path, ()):
-                unit = self.units.pop(memo, None)
+            for leaf in self.by_file.pop(path, ()):
+                unit = self.units.pop(leaf, None)
                 if unit is not None:
                     self.dropped.append(unit)
-                if unit is not None or self.describe(memo) in reasons:
-                    reasons.setdefault(self.describe(memo), set()).add(self._rel(path))
-        for memo, deps in list(self.visible_deps.items()):
-            if (paths - keep_axis_scans) & deps:
-                del self.visible[memo], self.visible_deps[memo]
+                if unit is not None or self.describe(leaf) in reasons:
+                    reasons.setdefault(self.describe(leaf), set()).add(self._rel(path))
+        structural = paths - keep_axis_scans
+        for node, deps in list(self.node_deps.items()):
+            if structural & deps:
+                del self.nodes[node], self.node_deps[node]
         return {k: "depends on " + ", ".join(sorted(v)) for k, v in reasons.items()}
 
     def _rel(self, path: str) -> str:
         return os.path.relpath(path, self.manifest.root)
 
-    def describe(self, memo: tuple) -> str:
-        path, target, projection = memo
-        return f"{self._rel(path)}@{target}[{','.join(f'{k}={v}' for k, v in projection)}]"
+    def describe(self, leaf: tuple) -> str:
+        path, target, assigned = leaf
+        return f"{self._rel(path)}@{target}[{','.join(f'{k}={v}' for k, v in assigned)}]"
 
 
 @dataclass
