@@ -37,6 +37,8 @@ def _screen_texture(texture, linear: bool = False):
 
 
 class GBuffer:
+    compact = False
+
     def __init__(self, ctx, gl: RawGL, size: tuple[int, int]):
         self.ctx, self.gl, self.size = ctx, gl, tuple(size)
         self.textures = {name: _screen_texture(ctx.texture(self.size, comps, dtype=dtype))
@@ -46,6 +48,9 @@ class GBuffer:
 
     def __getitem__(self, name: str):
         return self.depth if name == "depth" else self.textures[name]
+
+    def use(self) -> None:
+        self.fbo.use()
 
     def clear(self) -> None:
         self.fbo.use()
@@ -123,19 +128,25 @@ class Targets:
     def __init__(self, ctx, gl: RawGL):
         self.ctx, self.gl = ctx, gl
         self.size = None
+        self.compact = False
         self.gbuffer: GBuffer | None = None
         self.sky: ColorTarget | None = None
         self.output: ColorTarget | None = None
         self.ssao: tuple[ColorTarget, ColorTarget] | None = None
+        self.ssao_low: tuple[ColorTarget, ColorTarget] | None = None
         self.shadows: ShadowMaps | None = None
 
-    def ensure(self, size) -> None:
+    def ensure(self, size, compact: bool = False) -> None:
         size = tuple(size)
-        if size == self.size:
+        if size == self.size and compact == self.compact:
             return
         self.release()
-        self.size = size
-        self.gbuffer = GBuffer(self.ctx, self.gl, size)
+        self.size, self.compact = size, compact
+        if compact:
+            from .compact_gbuffer import CompactGBuffer
+            self.gbuffer = CompactGBuffer(self.ctx, self.gl, size)
+        else:
+            self.gbuffer = GBuffer(self.ctx, self.gl, size)
         self.sky = ColorTarget(self.ctx, (1, size[1]), linear=True)
         self.output = ColorTarget(self.ctx, size)
 
@@ -144,6 +155,13 @@ class Targets:
             self.ssao = (ColorTarget(self.ctx, self.size, 1, linear=True),
                          ColorTarget(self.ctx, self.size, 1, linear=True))
         return self.ssao
+
+    def ensure_ssao_low(self):
+        """Half-size pair for the half-resolution SSAO (linear for the blur; the upsampler fetches texels)."""
+        if self.ssao_low is None:
+            low = (max(1, self.size[0] // 2), max(1, self.size[1] // 2))
+            self.ssao_low = (ColorTarget(self.ctx, low, 1, linear=True), ColorTarget(self.ctx, low, 1, linear=True))
+        return self.ssao_low
 
     def ensure_shadows(self, size: int, cascades: int) -> ShadowMaps:
         s = self.shadows
@@ -159,7 +177,7 @@ class Targets:
         for target in (self.gbuffer, self.sky, self.output, self.shadows):
             if target is not None:
                 target.release()
-        for target in self.ssao or ():
+        for target in (*(self.ssao or ()), *(self.ssao_low or ())):
             target.release()
-        self.gbuffer = self.sky = self.output = self.ssao = self.shadows = None
+        self.gbuffer = self.sky = self.output = self.ssao = self.ssao_low = self.shadows = None
         self.size = None

@@ -4,7 +4,13 @@
 
     swap staged programs (frame boundary) -> UBOs (shared, camera, shadow) bound at 0/1/2
     -> select + fetch tiles -> atmosphere into 1 x H -> [shadow cascades] -> geometry pass into
-    the G-buffer -> [SSAO + 2 blur passes] -> compose -> read back
+    the G-buffer -> [SSAO + 2 blur passes (+ upsample)] -> compose -> read back
+
+Variants of the effects (REFERENCE.md section 7, report section 4): SSAO kernel or horizon
+slices, distance-thinned samples, half resolution (renderer/ssao.py); cascades skipped when
+they hold no visible tile (``stats.cascades_drawn``), the 100 km fix, or shadows ray marched
+from a heightmap of the tiles (renderer/shadowing.py); the compact G-buffer
+(renderer/compact_gbuffer.py: reverse-Z D32F depth instead of the RGBA32F positions).
 
 Only the programs and targets a frame's settings need are made (SSAO and shadows on demand).
 Timing: GPU timer queries mean nothing on llvmpipe, so with ``profile=True`` every stage ends
@@ -31,15 +37,22 @@ from .passes_geometry import TileDrawer, TileTextures
 from .program_cache import ProgramCache
 from .selection import TRIANGLES_PER_TILE, SelectionStats, select_tiles
 from .settings import RenderSettings
-from .shadows import shadow_config, ssao_kernel, ssao_noise
+from .shadowing import HeightmapBuilder, cascades_needed
+from .shadows import CASCADE_PLANES, shadow_config
+from .ssao import SsaoPasses
 from .tilesource import fetch_all
 from .uniforms import SHARED_CONFIG, UniformBuffers
 
 DEFAULT_MANIFEST = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                 "shaders", "programs.toml")
 UNIT = {"texin_albedo": 0, "texin_position": 1, "texin_normal": 2, "texin_atmosphere": 3,
-        "texin_ssao": 4, "texin_noise": 5}
+        "texin_ssao": 4, "texin_noise": 5, "texin_depth": 10, "texin_heightmap": 11}
 SHADOW_UNIT0 = 6
+
+
+@contextmanager
+def _nothing():
+    yield
 
 
 @dataclass
@@ -54,6 +67,7 @@ class FrameStats:
     uploads: int = 0
     selection: SelectionStats | None = None
     programs: dict = field(default_factory=dict)    # program -> hash prefix
+    cascades_drawn: int = 0                         # shadow cascades rendered this frame
 
     def as_json(self) -> dict:
         out = {k: v for k, v in self.__dict__.items() if k != "selection"}
@@ -85,7 +99,9 @@ class Pipeline:
         self.drawer = TileDrawer(ctx, self.textures)
         self.profile = profile
         self.fetch_workers = fetch_workers
-        self._noise = None
+        self.ssao = SsaoPasses(ctx, self.targets, self._screen, UNIT)
+        self.heightmap = HeightmapBuilder(ctx)
+        self._box_cache: dict = {}
         self._stats: FrameStats | None = None
         self._warm_s = 0.0
         self.last_frame: Frame | None = None
@@ -109,7 +125,9 @@ class Pipeline:
             handles["ssao"] = get("ssao")
             handles["ssao_blur_0"] = get("ssao_blur", SSAO_BLUR_DIRECTION=0)
             handles["ssao_blur_1"] = get("ssao_blur", SSAO_BLUR_DIRECTION=1)
-        if settings.csm:
+            if settings.ssao_half_res:
+                handles["ssao_upsample"] = get("ssao_upsample")
+        if settings.csm and not settings.raymarch_shadows:
             handles["shadowmap"] = get("shadowmap")
         return handles
 
@@ -206,15 +224,19 @@ class Pipeline:
         self._warm_s = 0.0
         start = time.perf_counter()
         self.cache.swap()
-        self.targets.ensure(camera.viewport)
+        self.targets.ensure(camera.viewport, settings.compact_gbuffer)
         t = self.targets
         handles = self.programs_for(settings)
         stats.programs = {k: h.program_hash[:12] for k, h in handles.items()}
 
         with self._stage("uniforms"):
             shared = self.ubos.update("shared_config", settings.shared_config())
-            self.ubos.update("camera_config", camera.camera_config())
-            if settings.csm:
+            if settings.compact_gbuffer:
+                from .compact_gbuffer import reverse_z_camera_config
+                self.ubos.update("camera_config", reverse_z_camera_config(camera))
+            else:
+                self.ubos.update("camera_config", camera.camera_config())
+            if "shadowmap" in handles:
                 light = SHARED_CONFIG.unpack(shared)["sun_light_dir"]
                 self.ubos.update("shadow_config", shadow_config(
                     camera, light, settings.shadow_cascades, settings.shadow_map_size))
@@ -231,28 +253,37 @@ class Pipeline:
 
         with self._stage("atmosphere"):
             self._screen(handles["atmosphere_bg"], t.sky.fbo, {})
-        shadow_textures = {}
-        if settings.csm:
+        shadow_textures, shadow_uniforms = {}, {}
+        if "shadowmap" in handles:
             with self._stage("shadows"):
                 maps = t.ensure_shadows(settings.shadow_map_size, settings.shadow_cascades)
-                self._shadows(handles["shadowmap"], maps, tiles, camera)
+                needed = (cascades_needed(camera, tiles, CASCADE_PLANES, settings.shadow_cascades, self._box_cache)
+                          if settings.csm_skip_empty else [True] * settings.shadow_cascades)
+                self._shadows(handles["shadowmap"], maps, tiles, camera, needed)
+                stats.cascades_drawn = sum(needed)
                 shadow_textures = {SHADOW_UNIT0 + i: tex for i, tex in enumerate(maps.textures)}
+        elif settings.raymarch_shadows and tiles:
+            with self._stage("shadows"):  # the heightmap: CPU resampling + upload, cached per view
+                shadow_textures = {UNIT["texin_heightmap"]: self.heightmap.update(
+                    tiles, camera.position, settings.heightmap_size)}
+                shadow_uniforms = self.heightmap.uniforms()
         with self._stage("geometry"):
             self._geometry(handles["tile"], tiles, camera)
         g = t.gbuffer
         ssao_texture = None
         if settings.ssao:
             with self._stage("ssao"):
-                ssao_texture = self._ssao(handles, settings)
+                ssao_texture = self.ssao.run(handles, settings)
         with self._stage("compose"):
-            textures = {UNIT["texin_albedo"]: g["albedo"], UNIT["texin_position"]: g["position"],
-                        UNIT["texin_normal"]: g["normal"], UNIT["texin_atmosphere"]: t.sky.texture}
+            textures = {UNIT["texin_albedo"]: g["albedo"], UNIT["texin_normal"]: g["normal"],
+                        UNIT["texin_atmosphere"]: t.sky.texture, **self.ssao.gbuffer_inputs()[0]}
             if ssao_texture is not None:
                 textures[UNIT["texin_ssao"]] = ssao_texture
             textures.update(shadow_textures)
             samplers = {name: unit for name, unit in UNIT.items()}
             samplers.update({f"shadow_map_{i}": SHADOW_UNIT0 + i for i in range(4)})
-            self._screen(handles["compose"], t.output.fbo, textures, **samplers)
+            samplers.update(settings.height_line_uniforms())
+            self._screen(handles["compose"], t.output.fbo, textures, **samplers, **shadow_uniforms)
         with self._stage("readback"):
             image = t.output.read_rgb()
         stats.total_ms = (time.perf_counter() - start) * 1e3
@@ -270,47 +301,30 @@ class Pipeline:
 
         g = self.targets.gbuffer
         self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.depth_func = ">" if g.compact else "<"  # reverse-Z: nearer is larger
+        clip = g.depth_gl.zero_to_one() if g.compact else _nothing()
+        with clip:
+            if tiles:
+                self._warm(handle, g.fbo, lambda: (g.use(), self.drawer.draw(handle, tiles, camera.position, limit=1)))
+            g.clear()
+            g.use()
+            self.drawer.draw(handle, tiles, camera.position)
         self.ctx.depth_func = "<"
-        if tiles:
-            self._warm(handle, g.fbo, lambda: self.drawer.draw(handle, tiles, camera.position, limit=1))
-        g.clear()
-        g.fbo.use()
-        self.drawer.draw(handle, tiles, camera.position)
 
-    def _shadows(self, handle, maps, tiles, camera) -> None:
+    def _shadows(self, handle, maps, tiles, camera, needed) -> None:
         import moderngl
 
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.depth_func = "<"
         for layer, fbo in enumerate(maps.fbos):
+            if not needed[layer]:  # no visible tile in this slice: no pixel looks it up
+                continue
             handle.set(current_layer=layer)
             if tiles:
                 self._warm(handle, fbo, lambda: self.drawer.draw(handle, tiles, camera.position, limit=1))
             fbo.use()
             fbo.clear(depth=1.0)
             self.drawer.draw(handle, tiles, camera.position)
-
-    def _ssao(self, handles, settings):
-        g = self.targets.gbuffer
-        first, second = self.targets.ensure_ssao()
-        if self._noise is None:
-            import moderngl
-
-            self._noise = self.ctx.texture((4, 4), 3, ssao_noise().tobytes(), dtype="f4")
-            self._noise.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        ssao = handles["ssao"]
-        samples = ssao.program.get("samples", None)
-        if samples is not None:
-            samples.write(ssao_kernel(settings.ssao_kernel).tobytes())
-        self._screen(ssao, first.fbo, {UNIT["texin_position"]: g["position"], UNIT["texin_normal"]: g["normal"],
-                                       UNIT["texin_noise"]: self._noise},
-                     texin_position=UNIT["texin_position"], texin_normal=UNIT["texin_normal"],
-                     texin_noise=UNIT["texin_noise"])
-        self._screen(handles["ssao_blur_0"], second.fbo, {UNIT["texin_ssao"]: first.texture},
-                     texin_ssao=UNIT["texin_ssao"])
-        self._screen(handles["ssao_blur_1"], first.fbo, {UNIT["texin_ssao"]: second.texture},
-                     texin_ssao=UNIT["texin_ssao"])
-        return first.texture
 
     # -- read-back -----------------------------------------------------------------------------
     def pick(self, x: int, y: int):
@@ -329,7 +343,7 @@ class Pipeline:
         self.textures.release()
         self.drawer.release()
         self.ubos.release()
-        if self._noise is not None:
-            self._noise.release()
+        self.ssao.release()
+        self.heightmap.release()
         if self._owns_cache:
             self.cache.release()

@@ -15,7 +15,7 @@ import time
 from shaderkit.errors import ShaderkitError, UsageError
 
 from .presets import DEFAULT_PRESET, preset, preset_camera, preset_names
-from .settings import CURTAIN_MODES, OVERLAY_NAMES, OVERLAYS, RenderSettings, parse_overlay
+from .settings import CURTAIN_MODES, HEIGHT_LINE_MODES, OVERLAY_NAMES, OVERLAYS, RenderSettings, parse_overlay
 
 MAX_SIDE = 8192
 DEFAULT_SIZE = (1280, 720)
@@ -52,13 +52,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--date", metavar="ISO", help="sun position for this time (default: the "
                         "UBO's fixed light); without an offset it is local time, see --tz")
     parser.add_argument("--tz", default=None, help="zone of --date (default: the preset's region)")
+    parser.add_argument("--url", metavar="QUERY", default=None,
+                        help="a web-build URL or its query (config, campos, lookat, date, quality); "
+                             "overrides the other scene options (renderer/render_url.py)")
     parser.add_argument("--normals", choices=("vertex", "fragment"), default="vertex")
     parser.add_argument("--curtains", choices=tuple(CURTAIN_MODES), default="normal")
     parser.add_argument("--ssao", action="store_true", help="screen-space ambient occlusion")
     parser.add_argument("--shadows", action="store_true", help="cascaded shadow maps")
     parser.add_argument("--shadow-map-size", type=int, default=2048, metavar="N",
                         help="texels per cascade side (the original: 4096)")
-    parser.add_argument("--height-lines", action="store_true")
+    parser.add_argument("--height-lines", nargs="?", const="original", default="off",
+                        choices=tuple(HEIGHT_LINE_MODES),
+                        help="contour lines: original (every 100 world-z units, as coded) or true "
+                             "(true metres, constant pixel width); bare flag: original")
+    parser.add_argument("--height-line-interval", type=float, default=100.0, metavar="M",
+                        help="true metres between height lines (--height-lines true)")
+    parser.add_argument("--height-line-major", type=int, default=5, metavar="N",
+                        help="every N-th height line is major (--height-lines true)")
     parser.add_argument("--flat", action="store_true", help="no Blinn-Phong (the UBO default)")
     parser.add_argument("--attribution", default=None, metavar="TEXT",
                         help="credit line for the elevation data (default: from the source)")
@@ -110,7 +120,30 @@ def settings_from_args(args) -> RenderSettings:
     return RenderSettings(
         normal_mode=0 if args.normals == "fragment" else 1, curtain_mode=CURTAIN_MODES[args.curtains],
         ssao=args.ssao, csm=args.shadows, shadow_map_size=args.shadow_map_size,
-        height_lines=args.height_lines, phong=not args.flat, quality=args.quality)
+        height_lines=HEIGHT_LINE_MODES[args.height_lines], phong=not args.flat, quality=args.quality,
+        height_lines_interval=args.height_line_interval, height_lines_major_every=args.height_line_major)
+
+
+def build_scene(args, with_overlay: bool = True):
+    """(source, preset name, camera, settings) from the render options; the overlay applied
+    unless ``with_overlay`` is False (a contact sheet applies each itself)."""
+    size = parse_size(args.size)
+    base = settings_from_args(args)  # checks quality etc. before any GL work
+    if with_overlay:
+        base = base.for_overlay(parse_overlay(args.overlay))
+    source, embedded = _source(args)
+    preset_name, camera = _camera(args, source, embedded, size)
+    sun = _sun(args, preset_name, camera)
+    if sun is not None:
+        base = base.replace(sun_light_dir=sun)
+    if getattr(args, "url", None):
+        from .render_url import apply_url
+
+        zone = args.tz or PRESET_ZONES.get(preset_name, "Europe/Vienna")
+        camera, base, notes = apply_url(args.url, camera, base, zone)
+        for note in notes:
+            print(f"render: --url: {note}", file=sys.stderr)
+    return source, preset_name, camera, base
 
 
 def run(args) -> int:
@@ -122,13 +155,10 @@ def run(args) -> int:
         raise UsageError("--watch needs the server client, which is not built yet")
     size = parse_size(args.size)
     overlays = list(OVERLAY_NAMES) if args.overlay == "all" else [parse_overlay(args.overlay)]
-    base = settings_from_args(args)  # checks quality etc. before any GL work
     started = time.perf_counter()
-    source, embedded = _source(args)
-    preset_name, camera = _camera(args, source, embedded, size)
-    sun = _sun(args, preset_name, camera)
-    if sun is not None:
-        base = base.replace(sun_light_dir=sun)
+    source, preset_name, camera, base = build_scene(args, with_overlay=False)
+    if args.url and args.overlay == "none":
+        overlays = [base.overlay]  # the URL's config chose it
     print(f"render: {source.name}, preset {preset_name}, {size[0]}x{size[1]}, "
           f"{len(overlays)} overlay(s)", file=sys.stderr)
     ctx = create_context()

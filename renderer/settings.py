@@ -20,6 +20,9 @@ OVERLAY_NAMES = {v: k for k, v in OVERLAYS.items()}
 CURTAIN_MODES = {"off": 0, "normal": 1, "highlight": 2, "hide_surface": 3}
 SORT_MODES = ("sw_corner", "nearest", "off")
 SSAO_KERNELS = (8, 16, 32, 64)
+SSAO_METHODS = {"kernel": 0, "horizon": 1}
+SHADOW_RAY_STEPS = (32, 64, 128)
+HEIGHT_LINE_MODES = {"off": 0, "original": 1, "true": 2}
 
 
 def parse_overlay(text) -> int:
@@ -45,10 +48,23 @@ class RenderSettings:
     ssao: bool = False
     ssao_kernel: int = 32
     ssao_blur: int = 1                 # 0..2
+    ssao_blur_fix: bool = False        # the original swaps the blur directions' scaling
+    ssao_method: str = "kernel"        # "kernel" (the original) or "horizon" (slices about world up)
+    ssao_sample_falloff: bool = False  # fewer kernel samples with distance
+    ssao_half_res: bool = False        # half resolution + depth-aware upsampling
     csm: bool = False
     shadow_cascades: int = 4
     shadow_map_size: int = 4096
-    height_lines: bool = False
+    csm_far_fix: bool = False          # the original shadows everything beyond 100 km
+    csm_skip_empty: bool = False       # draw only cascades that hold visible tiles
+    raymarch_shadows: bool = False     # ray march the height tiles in compose (replaces csm)
+    shadow_ray_steps: int = 64
+    heightmap_size: int = 2048         # texels per side of the ray-marched heightmap
+    compact_gbuffer: bool = False      # positions from reverse-Z D32F depth, no RGBA32F target
+    height_lines: int = 0              # 0 off, 1 the original's, 2 true metres (HEIGHT_LINES)
+    height_lines_interval: float = 100.0   # true metres between lines (2 only)
+    height_lines_major_every: int = 5      # every n-th line is major, twice as wide (2 only)
+    height_lines_width_px: float = 1.5     # line width in pixels (2 only)
     quality: float = 0.5               # permissible screen-space error 1 / quality px
     sort: str = "sw_corner"            # "off" draws in a seeded random order
     max_tiles: int = 4096
@@ -64,6 +80,12 @@ class RenderSettings:
             raise UsageError(f"curtain mode must be 0..3, got {self.curtain_mode}")
         if self.ssao_kernel not in SSAO_KERNELS:
             raise UsageError(f"SSAO kernel must be one of {SSAO_KERNELS}, got {self.ssao_kernel}")
+        if self.ssao_method not in SSAO_METHODS:
+            raise UsageError(f"unknown SSAO method {self.ssao_method!r}; valid: {', '.join(SSAO_METHODS)}")
+        if self.shadow_ray_steps not in SHADOW_RAY_STEPS:
+            raise UsageError(f"shadow ray steps must be one of {SHADOW_RAY_STEPS}, got {self.shadow_ray_steps}")
+        if not 64 <= self.heightmap_size <= 8192:
+            raise UsageError(f"heightmap size must be 64..8192, got {self.heightmap_size}")
         if not 1 <= self.shadow_cascades <= 4:
             raise UsageError(f"shadow cascades must be 1..4, got {self.shadow_cascades}")
         if not 16 <= self.shadow_map_size <= 8192:
@@ -71,6 +93,11 @@ class RenderSettings:
         if not (isinstance(self.quality, (int, float)) and math.isfinite(self.quality)
                 and 0.0 < self.quality <= 16.0):
             raise UsageError(f"quality must be a number in (0, 16], got {self.quality!r}")
+        if int(self.height_lines) not in HEIGHT_LINE_MODES.values():
+            raise UsageError(f"height lines must be 0, 1 or 2, got {self.height_lines!r}")
+        if not (math.isfinite(self.height_lines_interval) and self.height_lines_interval > 0
+                and self.height_lines_major_every >= 1 and 1.0 <= self.height_lines_width_px <= 16.0):
+            raise UsageError("height lines: interval must be > 0 m, major-every >= 1, width 1..16 px")
         if self.sort not in SORT_MODES:
             raise UsageError(f"unknown sort {self.sort!r}; valid: {', '.join(SORT_MODES)}")
 
@@ -94,7 +121,17 @@ class RenderSettings:
             "OCTAHEDRAL_ENCODER": self.octahedral_encoder, "SSAO_ENABLED": int(self.ssao),
             "SSAO_KERNEL_SIZE": self.ssao_kernel, "CSM_ENABLED": int(self.csm),
             "SHADOW_CASCADES": self.shadow_cascades, "HEIGHT_LINES": int(self.height_lines),
+            "SSAO_BLUR_FIX": int(self.ssao_blur_fix), "SSAO_METHOD": SSAO_METHODS[self.ssao_method],
+            "SSAO_SAMPLE_FALLOFF": int(self.ssao_sample_falloff), "SSAO_RESOLUTION": 2 if self.ssao_half_res else 1,
+            "CSM_FAR_FIX": int(self.csm_far_fix), "SHADOW_RAYMARCH": int(self.raymarch_shadows),
+            "SHADOW_RAY_STEPS": self.shadow_ray_steps, "POSITION_FROM_DEPTH": int(self.compact_gbuffer),
         }
+
+    def height_line_uniforms(self) -> dict:
+        """Uniforms of compose's HEIGHT_LINES 2 (no UBO field: the original has none)."""
+        return {"height_lines_interval": float(self.height_lines_interval),
+                "height_lines_major_every": float(self.height_lines_major_every),
+                "height_lines_width_px": float(self.height_lines_width_px)}
 
     def shared_config(self) -> dict:
         """shared_config values: the same scene for variant and UBO-branching shaders."""
@@ -103,7 +140,7 @@ class RenderSettings:
             "overlay_strength": self.overlay_strength, "normal_mode": self.normal_mode,
             "phong_enabled": int(self.phong), "ssao_enabled": int(self.ssao),
             "ssao_kernel": self.ssao_kernel, "ssao_blur_kernel_size": self.ssao_blur,
-            "csm_enabled": int(self.csm), "height_lines_enabled": int(self.height_lines),
+            "csm_enabled": int(self.csm), "height_lines_enabled": int(bool(self.height_lines)),
             "curtain_settings": (float(self.curtain_mode), 0.0, 150.0, 0.0),
         }
         if self.sun_light_dir is not None:

@@ -1,7 +1,8 @@
 // compose.frag: deferred lighting: G-buffer -> final colour (REFERENCE sections 3-7).
 //
 // Per terrain pixel (position.w > 0): decode the normal, ambient occlusion from the SSAO buffer
-// (SSAO_ENABLED), shadow term from the cascades (CSM_ENABLED), the compose overlay mixed into
+// (SSAO_ENABLED), shadow term from the cascades (CSM_ENABLED) or from ray marching the height
+// tiles (SHADOW_RAYMARCH, heightfield_shadow.glsl), the compose overlay mixed into
 // the albedo (OVERLAY_MODE 100-103 with OVERLAY_POSTSHADING 0), Blinn-Phong when phong_enabled,
 // the atmosphere along the view ray (ATMOSPHERE_TERRAIN_STEPS), max(0, colour). Then the pixel
 // is mixed with the sky buffer by the 300-600 km fade: sky pixels (w < 0) take the sky.
@@ -10,20 +11,27 @@
 // Overlays: 100 decoded normal * 0.5 + 0.5, 101 steepness colours, 102 the SSAO value (1 without
 // SSAO), 103 hash of the cascade index (0xFFFFFFFF without a cascade); alpha * overlay_strength.
 //
-// Uniforms: texin_albedo (RGB8), texin_position (RGBA32F), texin_normal (RG16UI),
+// Position and distance come from gbuffer_position.glsl (RGBA32F target or reverse-Z depth).
+// Uniforms: texin_albedo (RGB8), texin_position (RGBA32F) or texin_depth, texin_normal (RG16UI),
 //           texin_atmosphere (1 x H), texin_ssao (R8, SSAO_ENABLED), shadow_map_* (CSM_ENABLED,
-//           see csm.glsl), plus the UBOs. G-buffer textures NEAREST.
+//           see csm.glsl), texin_heightmap + heightmap_* (SHADOW_RAYMARCH), plus the UBOs.
+//           G-buffer textures NEAREST.
 // Defines read:
 //   OVERLAY_MODE         int  default 0  acts on 100-103 (see overlay_modes.glsl)
 //   OVERLAY_POSTSHADING  int  default 0  0 before lighting, 1 after; read only with OVERLAY_MODE >= 100
 //   SSAO_ENABLED         int  default 0  0, 1
 //   CSM_ENABLED          int  default 0  0, 1
 //   SHADOW_CASCADES      int  default 4  1..4; read only with CSM_ENABLED 1 (csm.glsl)
-//   HEIGHT_LINES         int  default 0  0, 1
+//   CSM_FAR_FIX          int  default 0  read only with CSM_ENABLED 1 (csm.glsl)
+//   SHADOW_RAYMARCH      int  default 0  0, 1; 1 replaces the cascades (CSM_ENABLED ignored)
+//   SHADOW_RAY_STEPS     int  default 64 read only with SHADOW_RAYMARCH 1
+//   POSITION_FROM_DEPTH  int  default 0  see gbuffer_position.glsl
+//   HEIGHT_LINES         int  default 0  0 off, 1 the original's, 2 true metres (height_lines.glsl)
 //   OCTAHEDRAL_ENCODER   int  default 0  must match the geometry pass (encoder.glsl)
 //   ATMOSPHERE_TERRAIN_STEPS  int  default 10  even (atmosphere.glsl)
 // Includes: precision.glsl, overlay_modes.glsl, ubo/shared_config.glsl, ubo/camera_config.glsl,
-//           encoder.glsl, atmosphere.glsl, lighting.glsl; csm.glsl (CSM_ENABLED),
+//           encoder.glsl, atmosphere.glsl, lighting.glsl, gbuffer_position.glsl; csm.glsl
+//           (CSM_ENABLED), heightfield_shadow.glsl (SHADOW_RAYMARCH),
 //           overlay_steepness.glsl (101), hashing.glsl (103), height_lines.glsl (HEIGHT_LINES)
 // Drawn with screen_pass.vert.
 
@@ -34,6 +42,7 @@
 #include "encoder.glsl"
 #include "atmosphere.glsl"
 #include "lighting.glsl"
+#include "gbuffer_position.glsl"
 
 #ifndef SSAO_ENABLED
 #define SSAO_ENABLED 0
@@ -50,19 +59,27 @@
 #ifndef HEIGHT_LINES
 #define HEIGHT_LINES 0
 #endif
-#if HEIGHT_LINES != 0 && HEIGHT_LINES != 1
-#error HEIGHT_LINES must be 0 or 1
+#if HEIGHT_LINES < 0 || HEIGHT_LINES > 2
+#error HEIGHT_LINES must be 0, 1 or 2
 #endif
 
-#if CSM_ENABLED == 1
+#ifndef SHADOW_RAYMARCH
+#define SHADOW_RAYMARCH 0
+#endif
+#if SHADOW_RAYMARCH != 0 && SHADOW_RAYMARCH != 1
+#error SHADOW_RAYMARCH must be 0 or 1
+#endif
+#if CSM_ENABLED == 1 && SHADOW_RAYMARCH == 0
 #include "csm.glsl"
 #endif
-#if HEIGHT_LINES == 1
+#if SHADOW_RAYMARCH == 1
+#include "heightfield_shadow.glsl"
+#endif
+#if HEIGHT_LINES != 0
 #include "height_lines.glsl"
 #endif
 
 uniform lowp sampler2D texin_albedo;
-uniform highp sampler2D texin_position;
 uniform highp usampler2D texin_normal;
 uniform lowp sampler2D texin_atmosphere;
 #if SSAO_ENABLED == 1
@@ -103,7 +120,7 @@ lowp vec4 compose_overlay(highp vec3 normal, highp float dist, highp float ao, i
 
 void main() {
     lowp vec3 albedo = texture(texin_albedo, texcoords).rgb;
-    highp vec4 pos_dist = texture(texin_position, texcoords);
+    highp vec4 pos_dist = gbuffer_position(texcoords);
     highp vec3 pos_cws = pos_dist.xyz;
     highp float dist = pos_dist.w;  // negative: sky
     highp float terrain_alpha = dist > 0.0 ? atmosphere_terrain_fade(dist) : 0.0;
@@ -117,8 +134,11 @@ void main() {
     highp vec3 shaded = vec3(0.0);
     if (dist > 0.0) {
         highp float shadow_term = 0.0;
-#if CSM_ENABLED == 1
+#if CSM_ENABLED == 1 && SHADOW_RAYMARCH == 0
         shadow_term = csm_shadow_term(pos_cws, normal, shadow_layer);
+#endif
+#if SHADOW_RAYMARCH == 1
+        shadow_term = heightfield_shadow_term(pos_cws);
 #endif
 #if OVERLAY_MODE >= 100
 #if OVERLAY_POSTSHADING == 0
@@ -140,12 +160,12 @@ void main() {
     colour = mix(colour, post_overlay.rgb, post_overlay.a);
 #endif
 #endif
-#if CSM_ENABLED == 1
+#if CSM_ENABLED == 1 && SHADOW_RAYMARCH == 0
     highp float thumbnail;
     if (conf.overlay_shadowmaps_enabled != 0u && csm_debug_thumbnails(texcoords, thumbnail))
         colour = vec3(thumbnail);
 #endif
-#if HEIGHT_LINES == 1
+#if HEIGHT_LINES != 0
     colour = apply_height_lines(colour, pos_cws, normal, dist);
 #endif
     out_color = vec4(colour, 1.0);

@@ -6,6 +6,7 @@
 // 3 x 3 PCF. The term fades to 1 (shadowed) from the middle of the last cascade to its far
 // plane, so as coded everything beyond the last plane (100 km) counts as shadowed: the
 // original's bug, kept on purpose. There the cascade index is -1 (the 103 overlay hashes that).
+// CSM_FAR_FIX 1: beyond the last plane the term is 0 (lit); nothing nearer changes.
 // Shadow maps: one sampler2D per cascade (compare mode off, depth in .r; the original avoided
 // texture arrays for WebGL), GL depth range [-1, 1] -> [0, 1].
 // csm_debug_thumbnails: overlay_shadowmaps_enabled draws the maps in the left column.
@@ -13,6 +14,7 @@
 // Uniforms: shadow_map_0 .. shadow_map_<SHADOW_CASCADES - 1> (sampler2D, D32F), plus the UBOs.
 // Defines read:
 //   SHADOW_CASCADES  int  default 4  1..4 (the UBO holds 4 matrices and 5 planes)
+//   CSM_FAR_FIX      int  default 0  0 the original (shadowed beyond the last plane), 1 lit there
 // Includes: ubo/camera_config.glsl, ubo/shared_config.glsl, ubo/shadow_config.glsl
 #pragma once
 
@@ -25,6 +27,12 @@
 #endif
 #if SHADOW_CASCADES < 1 || SHADOW_CASCADES > 4
 #error SHADOW_CASCADES must be between 1 and 4
+#endif
+#ifndef CSM_FAR_FIX
+#define CSM_FAR_FIX 0
+#endif
+#if CSM_FAR_FIX != 0 && CSM_FAR_FIX != 1
+#error CSM_FAR_FIX must be 0 or 1
 #endif
 
 uniform highp sampler2D shadow_map_0;
@@ -68,7 +76,11 @@ highp float csm_shadow_term(highp vec3 pos_cws, highp vec3 normal, out int layer
     highp float last_near = shadow.cascade_planes[SHADOW_CASCADES - 1];
     highp float last_far = shadow.cascade_planes[SHADOW_CASCADES];
     highp float alpha = csm_falloff(depth_cam, last_near + (last_far - last_near) / 2.0, last_far);
+#if CSM_FAR_FIX == 1
+    if (layer < 0) return 0.0;
+#else
     if (layer < 0) return 1.0;
+#endif
 
     highp vec4 pos_ls = shadow.light_space_view_proj_matrix[layer] * vec4(pos_cws, 1.0);
     highp vec3 pos_ls_ndc = pos_ls.xyz / pos_ls.w * 0.5 + 0.5;

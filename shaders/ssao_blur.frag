@@ -4,10 +4,13 @@
 // As in the original, the two directions' scaling is swapped: SSAO_BLUR_DIRECTION 0 (the
 // "horizontal" pass) steps along v with 1 / viewport width, 1 (the "vertical" pass) steps
 // along u with 1 / viewport height. Run 0 then 1 (ping-pong).
+// SSAO_BLUR_FIX 1: direction 0 steps along u, 1 along v, by one texel of the SSAO target itself
+// (textureSize), so it is also right for the half-resolution buffer.
 //
 // Uniforms: texin_ssao (R8), plus the UBOs.
 // Defines read:
 //   SSAO_BLUR_DIRECTION  int  default 0  0 first pass ("horizontal"), 1 second pass ("vertical")
+//   SSAO_BLUR_FIX        int  default 0  0 the original's swapped scaling, 1 fixed
 // Includes: precision.glsl, ubo/camera_config.glsl, ubo/shared_config.glsl
 // Drawn with screen_pass.vert.
 
@@ -20,6 +23,12 @@
 #endif
 #if SSAO_BLUR_DIRECTION != 0 && SSAO_BLUR_DIRECTION != 1
 #error SSAO_BLUR_DIRECTION must be 0 or 1
+#endif
+#ifndef SSAO_BLUR_FIX
+#define SSAO_BLUR_FIX 0
+#endif
+#if SSAO_BLUR_FIX != 0 && SSAO_BLUR_FIX != 1
+#error SSAO_BLUR_FIX must be 0 or 1
 #endif
 
 uniform lowp sampler2D texin_ssao;
@@ -34,7 +43,14 @@ const highp float BLUR_WEIGHTS[6] = float[6](1.0, 0.4992, 0.2504, 0.2270270270, 
 void main() {
     int level = clamp(int(conf.ssao_blur_kernel_size), 0, 2);
     int first = level * (level + 1) / 2;
+#if SSAO_BLUR_FIX == 1
+    highp vec2 texel = 1.0 / vec2(textureSize(texin_ssao, 0));
 #if SSAO_BLUR_DIRECTION == 0
+    highp vec2 step_uv = vec2(texel.x, 0.0);
+#else
+    highp vec2 step_uv = vec2(0.0, texel.y);
+#endif
+#elif SSAO_BLUR_DIRECTION == 0
     highp vec2 step_uv = vec2(0.0, 1.0 / camera.viewport_size.x);
 #else
     highp vec2 step_uv = vec2(1.0 / camera.viewport_size.y, 0.0);

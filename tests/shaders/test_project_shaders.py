@@ -43,7 +43,7 @@ AXES = {  # name: (values, default)
     "SSAO_BLUR_DIRECTION": ((0, 1), 0),
     "CSM_ENABLED": ((0, 1), 0),
     "SHADOW_CASCADES": ((1, 2, 3, 4), 4),
-    "HEIGHT_LINES": ((0, 1), 0),
+    "HEIGHT_LINES": ((0, 1, 2), 0),
     "OCTAHEDRAL_ENCODER": ((0, 1), 0),
     "CURTAIN_MODE": ((0, 1, 2, 3), 1),
 }
@@ -79,7 +79,7 @@ COMBINED = {
          "SHADOW_CASCADES": 3, "HEIGHT_LINES": 1, "OCTAHEDRAL_ENCODER": 1},
         {"OVERLAY_MODE": 101, "SSAO_ENABLED": 1, "CSM_ENABLED": 1, "SHADOW_CASCADES": 1,
          "HEIGHT_LINES": 1},
-        {"OVERLAY_MODE": 102, "OVERLAY_POSTSHADING": 1, "SSAO_ENABLED": 1},
+        {"OVERLAY_MODE": 102, "OVERLAY_POSTSHADING": 1, "SSAO_ENABLED": 1, "HEIGHT_LINES": 2},
         {"OVERLAY_MODE": 100, "CSM_ENABLED": 1, "SHADOW_CASCADES": 2, "OCTAHEDRAL_ENCODER": 1},
     ],
 }
