@@ -33,11 +33,14 @@ def _median_ms(fn, repeats: int) -> float:
 
 
 def measure(repeats: int = 30) -> dict:
+    with tempfile.TemporaryDirectory(prefix="shaderkit-bench-") as tmp:
+        return _measure(write_corpus(tmp), repeats)
+
+
+def _measure(main: str, repeats: int) -> dict:
     from shaderkit import Preprocessor
     from shaderkit.oracle import glslang_path, glslang_preprocess, glslang_preprocess_text, token_stream
 
-    tmp = tempfile.mkdtemp(prefix="shaderkit-bench-")
-    main = write_corpus(tmp)
     folder = os.path.dirname(main)
     res: dict = {"corpus": {"files": len(os.listdir(folder)), "lines": corpus_lines(folder)},
                  "defines": DEFINES, "repeats": repeats, "ms": {}, "same_tokens_as_oracle": {}}

@@ -59,8 +59,7 @@ EXTRA = "float extra(float x) { return x * 0.5; }\n"
 VERT = "void main() { gl_Position = vec4(float(gl_VertexID), 0.0, 0.0, 1.0); }\n"
 
 
-def _generated_project() -> str:
-    folder = tempfile.mkdtemp(prefix="shaderkit-variants-")
+def _generated_project(folder: str) -> str:
     write_corpus(folder)
     for name, text in (("programs.toml", GENERATED_MANIFEST), ("bench.frag", FRAG), ("bench.vert", VERT),
                        ("extra.glsl", EXTRA)):
@@ -146,6 +145,8 @@ def main(argv) -> int:
     parser = argparse.ArgumentParser(prog="shaderkit bench variants")
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--root", default="shaders")
+    parser.add_argument("--project", action="store_true",
+                        help="also measure ROOT/programs.toml (slow: every variant of every program)")
     args = parser.parse_args(argv)
     os.environ["MESA_SHADER_CACHE_DISABLE"] = "true"  # measure compiles, not Mesa's disk cache
     try:
@@ -155,14 +156,23 @@ def main(argv) -> int:
         print(f"no GL context, compile times skipped: {err}", file=sys.stderr)
         ctx = None
     out = {}
-    gen = _generated_project()
+    with tempfile.TemporaryDirectory(prefix="shaderkit-variants-") as tmp:
+        _measure_all(out, tmp, ctx, args)
+    return _report(out, args)
+
+
+def _measure_all(out: dict, tmp: str, ctx, args) -> None:
+    gen = _generated_project(tmp)
     folder = os.path.dirname(gen)
     out["generated_1000"] = measure_matrix(gen, ctx, [
         ("leaf_edit_shared", os.path.join(folder, "lib00.glsl")),   # in every fragment text
         ("leaf_edit_one_variant", os.path.join(folder, "extra.glsl"))])  # only under A == 3 && B == 7
     own = os.path.join(args.root, "programs.toml")
-    if os.path.exists(own):
+    if os.path.exists(own) and args.project:
         out["project"] = measure_matrix(own, ctx)
+
+
+def _report(out: dict, args) -> int:
     g = out["generated_1000"]
     out["targets"] = {"resolve_1000<=0.5s": g["resolve_and_hash_s"] <= 0.5,
                       "leaf_edit_one_variant<=5ms": g["leaf_edit_one_variant"]["rebuild_s"] <= 0.005}
