@@ -13,6 +13,8 @@ BENCHMARKS = {
     "variants": "benchmarks.variants_bench",
     "sun": "benchmarks.sun_bench",
     "renderer": "benchmarks.renderer_bench",
+    "aoshadow": "benchmarks.aoshadow_bench",
+    "hotreload": "benchmarks.hotreload_bench",
 }
 
 
