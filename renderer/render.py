@@ -74,7 +74,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="credit line for the elevation data (default: from the source)")
     parser.add_argument("--out", default="terrain.png", metavar="PATH")
     parser.add_argument("--watch", metavar="URL", default=None,
-                        help="hot reload from a shaderkit server (not available yet)")
+                        help="keep rendering: rewrite --out on every new shader revision from a "
+                             "shaderkit server or a static bundle URL (Ctrl+C stops)")
+    parser.add_argument("--watch-limit", type=int, default=0, metavar="N",
+                        help="with --watch: stop after N rewrites (0: never)")
 
 
 def _source(args):
@@ -146,13 +149,65 @@ def build_scene(args, with_overlay: bool = True):
     return source, preset_name, camera, base
 
 
-def run(args) -> int:
+def _render_all(pipeline, ctx, camera, base, overlays):
+    images, kinds = [], set()
+    for mode in overlays:
+        frame = pipeline.render(camera, base.for_overlay(mode))
+        images.append(frame.image)
+        kinds |= frame.albedo_kinds
+        s = frame.stats
+        print(f"render: overlay {mode} ({OVERLAY_NAMES[mode]}): {s.tiles} tiles, "
+              f"{s.triangles} triangles, {s.total_ms:.0f} ms (driver: link {s.driver_link_ms:.0f} ms, "
+              f"first draw {s.driver_first_draw_ms:.0f} ms)", file=sys.stderr)
+        if ctx.error != "GL_NO_ERROR":
+            raise ShaderkitError(f"GL error after rendering: {ctx.error}")
+    return images, kinds
+
+
+def _write(args, source, overlays, images, kinds) -> None:
     from .contact_sheet import annotate, attribution_lines, contact_sheet, save_png
+
+    credit = [args.attribution] if args.attribution else attribution_lines(source, kinds)
+    if len(images) == 1:
+        image = annotate(images[0], credit)
+    else:
+        image = contact_sheet(images, [f"{m} {OVERLAY_NAMES[m]}" for m in overlays], footer=credit)
+    try:
+        save_png(image, args.out)
+    except OSError as err:
+        raise ShaderkitError(f"cannot write {args.out}: {err.strerror or err}") from None
+    print(f"render: wrote {args.out} ({image.shape[1]}x{image.shape[0]})", file=sys.stderr)
+
+
+def _watch(args, pipeline, ctx, camera, base, overlays, source) -> None:
+    """Re-render on every revision the server publishes; the frame loop never waits on HTTP."""
+    from .reload_apply import HotReload
+    from .reload_client import ReloadClient
+
+    client = ReloadClient(args.watch, targets=(pipeline.cache.target,), name="render --watch").start()
+    hot, rewrites = HotReload(client, pipeline.cache), 0
+    print(f"render: watching {args.watch} (Ctrl+C stops)", file=sys.stderr)
+    try:
+        while not args.watch_limit or rewrites < args.watch_limit:
+            report = hot.frame_boundary()
+            if report is None or not report.swapped:
+                time.sleep(0.02)
+                continue
+            print(f"render: revision {hot.revision.number}: {len(report.swapped)} program(s) swapped, "
+                  f"{len(report.failed)} kept their last good version", file=sys.stderr)
+            images, kinds = _render_all(pipeline, ctx, camera, base, overlays)
+            _write(args, source, overlays, images, kinds)
+            rewrites += 1
+    except KeyboardInterrupt:
+        pass
+    finally:
+        client.stop()
+
+
+def run(args) -> int:
     from .gl_context import create_context
     from .pipeline import Pipeline
 
-    if args.watch:
-        raise UsageError("--watch needs the server client, which is not built yet")
     size = parse_size(args.size)
     overlays = list(OVERLAY_NAMES) if args.overlay == "all" else [parse_overlay(args.overlay)]
     started = time.perf_counter()
@@ -163,32 +218,15 @@ def run(args) -> int:
           f"{len(overlays)} overlay(s)", file=sys.stderr)
     ctx = create_context()
     pipeline = Pipeline(ctx, source)
-    images, kinds = [], set()
     try:
-        for mode in overlays:
-            frame = pipeline.render(camera, base.for_overlay(mode))
-            images.append(frame.image)
-            kinds |= frame.albedo_kinds
-            s = frame.stats
-            print(f"render: overlay {mode} ({OVERLAY_NAMES[mode]}): {s.tiles} tiles, "
-                  f"{s.triangles} triangles, {s.total_ms:.0f} ms (driver: link {s.driver_link_ms:.0f} ms, "
-                  f"first draw {s.driver_first_draw_ms:.0f} ms)", file=sys.stderr)
-            if ctx.error != "GL_NO_ERROR":
-                raise ShaderkitError(f"GL error after rendering: {ctx.error}")
+        images, kinds = _render_all(pipeline, ctx, camera, base, overlays)
+        _write(args, source, overlays, images, kinds)
+        print(f"render: done in {time.perf_counter() - started:.1f} s", file=sys.stderr)
+        if args.watch:
+            _watch(args, pipeline, ctx, camera, base, overlays, source)
     finally:
         pipeline.release()
         ctx.release()
-    credit = [args.attribution] if args.attribution else attribution_lines(source, kinds)
-    if len(images) == 1:
-        image = annotate(images[0], credit)
-    else:
-        image = contact_sheet(images, [f"{m} {OVERLAY_NAMES[m]}" for m in overlays], footer=credit)
-    try:
-        save_png(image, args.out)
-    except OSError as err:
-        raise ShaderkitError(f"cannot write {args.out}: {err.strerror or err}") from None
-    print(f"render: wrote {args.out} ({image.shape[1]}x{image.shape[0]}) in "
-          f"{time.perf_counter() - started:.1f} s", file=sys.stderr)
     return 0
 
 

@@ -25,6 +25,7 @@ TEXT = "text/plain"
 def setup_routes(app: web.Application) -> None:
     r = app.router
     r.add_get("/", status_page, name="status")
+    r.add_get("/live", live_page, name="live")               # before /{path}: WebGL2 client page
     r.add_get("/manifest.json", manifest, name="manifest")
     r.add_get("/blob/{digest}", blob, name="blob")
     r.add_get("/origin/{digest}", origin, name="origin")
@@ -252,6 +253,15 @@ async def status_page(request: web.Request) -> web.StreamResponse:
         status=store.status, reloader=reloader, now=time.time(),
         connections=app[keys.connections].summary(),
         clients=app[keys.diagnostics].as_json()["clients"], render=render_diagnostic)
+    return web.Response(text=html, content_type="text/html", headers={
+        "Cache-Control": "no-store",
+        "Content-Security-Policy": "default-src 'none'; style-src 'unsafe-inline'; "
+                                   "script-src 'unsafe-inline'; connect-src 'self'"})
+
+
+async def live_page(request: web.Request) -> web.StreamResponse:
+    """The browser client: compiles every program in WebGL2, posts its logs, follows /events."""
+    html = request.app[keys.templates].get_template("live.html.j2").render(epoch=request.app[keys.store].epoch)
     return web.Response(text=html, content_type="text/html", headers={
         "Cache-Control": "no-store",
         "Content-Security-Policy": "default-src 'none'; style-src 'unsafe-inline'; "

@@ -200,12 +200,13 @@ def write_bundle(builds: dict[tuple[VariantKey, str], VariantBuild], manifest: M
         written += _write_if_changed(os.path.join(out_dir, "blobs", h + ".glsl"), unit.text)
         written += _write_if_changed(os.path.join(out_dir, "origins", h + ".json"),
                                      json.dumps(origin, sort_keys=True, separators=(",", ":")) + "\n")
+    # new blobs, then the manifest, then stale blobs: a static server never lists a missing blob
+    written += _write_if_changed(os.path.join(out_dir, "manifest.json"),
+                                 json.dumps(doc, sort_keys=True, indent=1) + "\n")
     for sub, suffix in (("blobs", ".glsl"), ("origins", ".json")):
         for name in os.listdir(os.path.join(out_dir, sub)):
             if name.endswith(suffix) and name[:-len(suffix)] not in units:
                 os.remove(os.path.join(out_dir, sub, name))  # stale from an earlier build
-    written += _write_if_changed(os.path.join(out_dir, "manifest.json"),
-                                 json.dumps(doc, sort_keys=True, indent=1) + "\n")
     return {"variants": len(builds), "blobs": len(units), "files_written": written}
 
 

@@ -48,7 +48,6 @@ def test_overlays_by_name_or_number_and_unknown_lists_the_valid_names():
     (["--size", "100000x100"], "1..8192 pixels"),
     (["--quality", "0"], "quality must be a number"),
     (["--preset", "karwendel"], "lies outside the data"),
-    (["--watch", "http://localhost:5500/"], "not built yet"),
 ])
 def test_cli_bad_input_exits_2_with_clear_text(argv, message, capsys, tmp_path, jacksboro):
     assert cli_main([*argv, "--out", str(tmp_path / "x.png")]) == 2

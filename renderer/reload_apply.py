@@ -1,0 +1,157 @@
+"""Applying a revision: its texts as ``Unit``s, compiled on the caller's GL context, or handed
+to the renderer's ``ProgramCache`` at a frame boundary (``HotReload``).
+
+A blob is a flattened text and its origin map (``origins/<hash>.json``, paths relative to the
+shader root); ``unit_from_blob`` rebuilds the ``Unit`` the server built, so its canonical hash,
+its program hash and every mapped line equal the server's.  ``compile_revision`` compiles
+through moderngl on the calling thread (GL contexts are thread-bound) and keeps the raw driver
+log for ``POST /diagnostics`` beside the locally mapped diagnostics.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass, field
+
+from shaderkit.compilers import MesaCompiler, _driver_text, _KeepIncludes, _version_of, partner_source
+from shaderkit.diagnostics import Diagnostic, format_text
+from shaderkit.origin import OriginMap
+from shaderkit.unit import LineDirective, Unit
+
+_VERSION = re.compile(r"\s*#\s*version\s+(\d+)(?:\s+(es))?")
+_LINE = re.compile(r"\s*#\s*line\s+(\d+)(?:\s+(\d+))?\s*$")
+
+
+def unit_from_blob(text: str, origin: dict | None) -> Unit:
+    """The ``Unit`` of a served text; without an origin map, lines map to the text itself."""
+    m = _VERSION.match(text)
+    version, es = (int(m[1]), bool(m[2]) or m[1] == "100") if m else (None, None)
+    lines = text.split("\n")[:-1] if text.endswith("\n") else text.split("\n")
+    if origin is None:
+        omap = OriginMap()
+        omap.add_instance("<revision text>", None, 0)
+        omap.add_source(0, 1, len(lines))
+        return Unit(text, omap, "<revision text>", None, version, es, {}, {}, frozenset())
+    omap = OriginMap.from_json_obj(origin)
+    define_lines, sources = {}, {}
+    for run in omap.runs:
+        if run.injected and run.injected.startswith("-D ") and run.instance < 0:
+            define_lines[run.injected[3:].split("=", 1)[0]] = run.out_start
+        elif run.injected is None and run.column_offset == 0 and run.instance >= 0:
+            # the served text is the only copy of the sources a client has: rebuild their lines
+            path = omap.instances[run.instance].path
+            src = sources.setdefault(path, [])
+            end = run.src_start + run.count - 1
+            if len(src) < end:
+                src.extend([""] * (end - len(src)))
+            src[run.src_start - 1:end] = lines[run.out_start - 1:run.out_start - 1 + run.count]
+    directives = tuple(LineDirective(k, int(d[1]), int(d[2]) if d[2] else None)
+                       for k, line in enumerate(lines, 1) if (d := _LINE.match(line))
+                       and (o := omap.origin(k)) is not None and o.injected is None)
+    top = omap.instances[0].path if omap.instances else "<revision text>"
+    defines = {str(k): str(v) for k, v in (origin.get("defines") or {}).items()}
+    return Unit(text, omap, top, origin.get("target"), version, es, defines, {}, frozenset(),
+                sources=sources, line_directives=directives, define_lines=define_lines)
+
+
+@dataclass
+class CompiledVariant:
+    program: str
+    variant: str                       # "A=1,B=0" as in the manifest
+    target: str
+    ok: bool
+    log: str                           # the driver's text (moderngl's error), "" when clean
+    diagnostics: list[Diagnostic] = field(default_factory=list)   # mapped to file:line:col
+    program_object: object = None      # moderngl.Program when ``keep=True`` and ok
+    seconds: float = 0.0
+
+    def mapped_text(self) -> str:
+        return format_text(self.diagnostics).rstrip() or self.log.strip()
+
+
+def compile_revision(revision, ctx, target: str = "gl330", *, keep: bool = False,
+                     only: set | None = None) -> list[CompiledVariant]:
+    """Compile every (program, variant) of ``revision`` at ``target`` on ``ctx`` (this thread).
+
+    ``only``: a set of (program, variant) to restrict to. Programs with equal hashes are
+    compiled once. ``keep``: return the moderngl programs (the caller releases them).
+    """
+    import moderngl
+
+    done: dict[str, CompiledVariant] = {}
+    out = []
+    for program, variant, entry in revision.variants(target):
+        if only is not None and (program, variant) not in only:
+            continue
+        hit = done.get(entry["program"])
+        if hit is None:
+            units = revision.units(entry["stages"])
+            texts = {s: u.text for s, u in units.items()}
+            if "compute" not in texts:
+                for stage in ("vertex", "fragment"):
+                    texts.setdefault(stage, partner_source(stage, *_version_of(next(iter(units.values())))))
+            texts = {s: _driver_text(t) for s, t in texts.items()}
+            start = time.perf_counter()
+            try:
+                with _KeepIncludes(ctx, texts.values()):
+                    if "compute" in texts:
+                        prog = ctx.compute_shader(texts["compute"])
+                    else:
+                        prog = ctx.program(vertex_shader=texts.get("vertex"),
+                                           fragment_shader=texts.get("fragment"),
+                                           geometry_shader=texts.get("geometry"))
+                log, diags = "", []
+            except moderngl.Error as err:
+                prog, log = None, str(err)
+                diags = MesaCompiler(ctx).compile(units).diagnostics
+            seconds = time.perf_counter() - start
+            if prog is not None and not keep:
+                prog.release()
+                prog = None
+            hit = done[entry["program"]] = CompiledVariant(program, variant, target, not log, log,
+                                                           diags, prog, seconds)
+            out.append(hit)
+        else:
+            out.append(CompiledVariant(program, variant, target, hit.ok, hit.log, hit.diagnostics,
+                                       hit.program_object, 0.0))
+    return out
+
+
+class HotReload:
+    """Glue for the renderer: at a frame boundary, the newest revision goes to the ProgramCache.
+
+    Call ``frame_boundary()`` from the GL thread before drawing. Handles keep their last good
+    program when a revision fails; the failure is logged once and posted with the raw driver log
+    (compiled again here, so the server maps exactly what the driver said).
+    """
+
+    def __init__(self, client, cache):
+        self.client = client
+        self.cache = cache
+        self.revision = None         # the last Revision applied
+
+    def frame_boundary(self):
+        """The cache's ReloadReport when a revision was applied, else None (no waiting)."""
+        rev = self.client.poll_ready()
+        if rev is None:
+            return None
+        cache = self.cache
+        by_hash, keys = rev.reload_args(cache.target)
+        cache.reload(by_hash, keys, revision=rev.number)
+        report = cache.swap()
+        self.revision = rev
+        named = {(k.program, _variant_name(k)): k for k in keys}
+        results = []
+        for program, variant, _ in rev.variants(cache.target):
+            key = named.get((program, variant))
+            if key in report.failed:        # again, for the raw log the server maps itself
+                results += compile_revision(rev, cache.ctx, cache.target, only={(program, variant)})
+            elif key in report.swapped:
+                results.append(CompiledVariant(program, variant, cache.target, True, "", []))
+        self.client.report(rev, results, ctx=cache.ctx, log=False)   # the cache logs, once
+        return report
+
+
+def _variant_name(key) -> str:
+    return ",".join(f"{k}={v}" for k, v in key.values)
