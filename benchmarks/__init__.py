@@ -15,6 +15,8 @@ BENCHMARKS = {
     "renderer": "benchmarks.renderer_bench",
     "aoshadow": "benchmarks.aoshadow_bench",
     "hotreload": "benchmarks.hotreload_bench",
+    "effects": "benchmarks.effects_bench",
+    "scene": "benchmarks.scene_bench",
 }
 
 
