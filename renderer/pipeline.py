@@ -335,8 +335,11 @@ class Pipeline:
         if frame is None:
             from .errors import UsageError
             raise UsageError("nothing rendered yet: render a frame before picking")
+        from .picking import FLOAT32_BITS, ORIGINAL_LOG
+
         code = self.targets.gbuffer.read_distance_code(x, y)
-        return pick(frame.camera, frame.camera.pixel_to_ndc(x + 0.5, y + 0.5), code)
+        codec = FLOAT32_BITS if frame.settings.distance_encoding == 1 else ORIGINAL_LOG
+        return pick(frame.camera, frame.camera.pixel_to_ndc(x + 0.5, y + 0.5), code, codec)
 
     def release(self) -> None:
         self.targets.release()

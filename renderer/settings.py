@@ -44,6 +44,7 @@ class RenderSettings:
     normal_mode: int = 1               # 0 per fragment, 1 per vertex
     curtain_mode: int = 1
     octahedral_encoder: int = 1        # the manifest's default: the correct encoder
+    distance_encoding: int = 0         # read-back code: 0 the original's log32, 1 float32 bits
     phong: bool = True                 # the UBO default is 0; unlit relief shows nothing
     ssao: bool = False
     ssao_kernel: int = 32
@@ -119,6 +120,7 @@ class RenderSettings:
             "OVERLAY_MODE": self.overlay, "OVERLAY_POSTSHADING": int(self.overlay_postshading),
             "NORMAL_MODE": self.normal_mode, "CURTAIN_MODE": self.curtain_mode,
             "OCTAHEDRAL_ENCODER": self.octahedral_encoder, "SSAO_ENABLED": int(self.ssao),
+            "DISTANCE_ENCODING": self.distance_encoding,
             "SSAO_KERNEL_SIZE": self.ssao_kernel, "CSM_ENABLED": int(self.csm),
             "SHADOW_CASCADES": self.shadow_cascades, "HEIGHT_LINES": int(self.height_lines),
             "SSAO_BLUR_FIX": int(self.ssao_blur_fix), "SSAO_METHOD": SSAO_METHODS[self.ssao_method],

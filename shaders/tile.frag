@@ -19,6 +19,8 @@
 //   CURTAIN_MODE        int  default 1  0 off, 1 normal, 2 highlight, 3 hide non-curtain
 //   OVERLAY_MODE        int  default 0  tested for 1-5 (see overlay_modes.glsl)
 //   OCTAHEDRAL_ENCODER  int  default 0  0 original, 1 correct (see encoder.glsl)
+//   DISTANCE_ENCODING   int  default 0  read-back code in location 3: 0 the original's log32
+//                                       (1 .. e^13 units only), 1 the float32 bits (no limit)
 // Includes: precision.glsl, overlay_modes.glsl, ubo/shared_config.glsl, encoder.glsl,
 //           hashing.glsl (OVERLAY_MODE 2, 3 only)
 
@@ -35,6 +37,12 @@
 #endif
 #ifndef CURTAIN_MODE
 #define CURTAIN_MODE 1
+#endif
+#ifndef DISTANCE_ENCODING
+#define DISTANCE_ENCODING 0
+#endif
+#if DISTANCE_ENCODING != 0 && DISTANCE_ENCODING != 1
+#error DISTANCE_ENCODING must be 0 (log32, the original) or 1 (float32 bits)
 #endif
 #if CURTAIN_MODE < 0 || CURTAIN_MODE > 3
 #error CURTAIN_MODE must be 0 (off), 1 (normal), 2 (highlight) or 3 (hide non-curtain)
@@ -68,7 +76,11 @@ void main() {
 #endif
     highp float dist = length(var_pos_cws);
     texout_position = vec4(var_pos_cws, dist);
+#if DISTANCE_ENCODING == 1
+    texout_depth = floatBitsToUint(dist);  // exact float32 distance; 0u (the clear value) is sky
+#else
     texout_depth = distance_encode_log32(dist);
+#endif
 
 #if NORMAL_MODE == 1
     highp vec3 normal = var_normal;  // not renormalised, as in the original

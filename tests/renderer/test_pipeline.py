@@ -187,6 +187,35 @@ def test_picking_reads_back_the_log_distance(gl_context):
         pipeline.release()
 
 
+def test_picking_with_the_unlimited_encoding_beyond_the_originals_range(gl_context):
+    """The float32-bits variant reads back distances past e^13 = 442413 units, where the
+    original's log32 code saturates (its picks there can only say 'beyond range')."""
+    from renderer.camera import Camera
+    from renderer.geo import lat_lon_alt_to_world
+    from renderer.pipeline import Pipeline
+
+    # a camera 20 km up, looking at the horizon: the far ground is well beyond 442 km
+    camera = Camera(lat_lon_alt_to_world(47.0, 12.0, 20000.0), lat_lon_alt_to_world(43.5, 12.0, 500.0), SMALL)
+    pipeline = Pipeline(gl_context, FlatSource(500.0))
+    try:
+        results = {}
+        for encoding in (0, 1):
+            pipeline.render(camera, RenderSettings(distance_encoding=encoding))
+            g = pipeline.targets.gbuffer
+            far = [(x, y) for y in range(SMALL[1]) for x in (20, 80, 140)
+                   if float(g.read_position(x, y)[3]) > 442413.0]
+            assert far, "the view must reach past the original encoding's range"
+            x, y = far[0]
+            results[encoding] = (pipeline.pick(x, y), float(g.read_position(x, y)[3]))
+        original, stored = results[0]
+        assert original.status == "beyond_range"
+        unlimited, stored1 = results[1]
+        assert unlimited.hit and abs(unlimited.distance - stored1) <= 1e-7 * stored1
+        assert abs(unlimited.alt - 500.0) < 5.0
+    finally:
+        pipeline.release()
+
+
 @pytest.mark.parametrize("settings", [RenderSettings(), RenderSettings(overlay=2), RenderSettings(overlay=101),
                                       RenderSettings(normal_mode=0)], ids=["none", "tiles", "steepness", "frag-normals"])
 def test_benchmark_uber_shaders_match_the_variants(embedded_pipeline, settings):

@@ -46,10 +46,11 @@ AXES = {  # name: (values, default)
     "HEIGHT_LINES": ((0, 1, 2), 0),
     "OCTAHEDRAL_ENCODER": ((0, 1), 0),
     "CURTAIN_MODE": ((0, 1, 2, 3), 1),
+    "DISTANCE_ENCODING": ((0, 1), 0),
 }
 
 PROGRAM_AXES = {
-    "tile": ("OVERLAY_MODE", "NORMAL_MODE", "CURTAIN_MODE", "OCTAHEDRAL_ENCODER"),
+    "tile": ("OVERLAY_MODE", "NORMAL_MODE", "CURTAIN_MODE", "OCTAHEDRAL_ENCODER", "DISTANCE_ENCODING"),
     "shadowmap": ("CURTAIN_MODE",),
     "atmosphere_bg": (),
     "ssao": ("SSAO_KERNEL_SIZE", "OCTAHEDRAL_ENCODER"),
@@ -89,7 +90,7 @@ COMBINED = {
 STAGE_AXES = {
     "screen_pass.vert": set(),
     "tile.vert": {"OVERLAY_MODE", "NORMAL_MODE", "CURTAIN_MODE"},
-    "tile.frag": {"OVERLAY_MODE", "NORMAL_MODE", "CURTAIN_MODE", "OCTAHEDRAL_ENCODER"},
+    "tile.frag": {"OVERLAY_MODE", "NORMAL_MODE", "CURTAIN_MODE", "OCTAHEDRAL_ENCODER", "DISTANCE_ENCODING"},
     "shadowmap.vert": {"CURTAIN_MODE"},
     "shadowmap.frag": set(),
     "atmosphere_bg.frag": set(),
