@@ -84,7 +84,6 @@ def measure_matrix(manifest_path: str, ctx, leaves=()) -> dict:
     from shaderkit import Preprocessor
     from shaderkit.build import IncrementalBuilder
     from shaderkit.programs import load_manifest
-    from shaderkit.variants import VariantResolver
 
     manifest = load_manifest(manifest_path)
     t0 = time.perf_counter()

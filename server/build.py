@@ -23,7 +23,7 @@ from shaderkit.preprocess import Preprocessor
 from shaderkit.programs import Manifest, ManifestError, parse_manifest
 from shaderkit.source import MemoryLoader, SourceCache
 from shaderkit.unit import Unit
-from shaderkit.variants import VariantBuild, VariantKey, VariantResolver, program_hash
+from shaderkit.variants import VariantBuild, VariantResolver, program_hash
 
 from .snapshot import Snapshot
 

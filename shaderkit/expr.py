@@ -253,7 +253,7 @@ class Evaluator:
         if op in ("/", "%"):
             if b == 0:
                 if live:
-                    raise PreprocessError(f"division by zero in #if expression", self.site)
+                    raise PreprocessError("division by zero in #if expression", self.site)
                 return 0
             q = abs(a) // abs(b)
             q = q if (a >= 0) == (b >= 0) else -q

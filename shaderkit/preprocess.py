@@ -9,6 +9,9 @@
                                            0 -> drop branch (includes not resolved)
                                            unknown -> keep the directives and every branch
 
+The walk lives here; its conditional groups in ``conditionals.py``, its includes (resolution,
+include-once, cycles, the expansion memo) in ``includes.py``.
+
 Removed lines are dropped, not blanked: the origin map records where every output line
 came from, so nothing needs to stay at its old position.
 """
@@ -16,16 +19,15 @@ came from, so nothing needs to stay at its old position.
 from __future__ import annotations
 
 import gc
-import hashlib
 import itertools
 import os
 import re
 from dataclasses import dataclass
 
-from .errors import (IncludeCycleError, IncludeEscapeError, IncludeNotFoundError,
-                     LimitExceededError, PreprocessError, Site, UsageError)
-from .expr import UNKNOWN, Evaluator, Macro, MacroTable, parse_define, tokenize
-from . import memo
+from .conditionals import ConditionalsMixin
+from .errors import LimitExceededError, PreprocessError, Site, UsageError
+from .expr import UNKNOWN, Macro, MacroTable, parse_define, tokenize
+from .includes import IncludesMixin
 from .origin import OriginMap
 from .paths import display_path
 from .source import CodeSpan, FileScan, SourceCache
@@ -36,9 +38,6 @@ _TARGET = re.compile(r"(gl|es)(\d{3})\Z")
 _DEFINE_NAME = re.compile(r"[A-Za-z_]\w*\Z")
 _INCLUDE_EXTENSIONS = ("GL_GOOGLE_include_directive", "GL_GOOGLE_cpp_style_line_directive")
 _VERSION = re.compile(r"\s*(\d+)\s*(\w+)?\s*\Z")
-_DECIMAL = re.compile(r"(0|[1-9]\d{0,8})\Z")  # fits int32 without wrapping
-_COMPARE = {"==": int.__eq__, "!=": int.__ne__, "<": int.__lt__, ">": int.__gt__,
-            "<=": int.__le__, ">=": int.__ge__}
 
 
 @dataclass(frozen=True)
@@ -79,23 +78,6 @@ def parse_define_args(items) -> dict[str, str]:
     return out
 
 
-class _Frame:
-    """One #if group of the file being walked."""
-
-    __slots__ = ("parent_active", "taking", "done", "seen_else", "site", "kept",
-                 "snapshot", "touched")
-
-    def __init__(self, parent_active: bool, site: Site):
-        self.parent_active = parent_active
-        self.taking = False
-        self.done = False       # a branch was definitely taken: the rest are dead
-        self.seen_else = False
-        self.site = site
-        self.kept = False       # directives are emitted (condition unknown)
-        self.snapshot = None
-        self.touched: set[str] = set()
-
-
 class Preprocessor:
     """Reusable: keeps the scan cache, so a second run on unchanged files is warm."""
 
@@ -128,7 +110,7 @@ def preprocess(path, *, include_dirs=(), defines=None, target=None, unknown=(),
         os.fspath(path), defines=defines, target=target, unknown=unknown)
 
 
-class _Walk:
+class _Walk(ConditionalsMixin, IncludesMixin):
     def __init__(self, pp: Preprocessor, path: str, defines: dict, target, unknown):
         self.pp = pp
         self.cache = pp.cache
@@ -297,7 +279,7 @@ class _Walk:
             self._emit_injected([f"#define {name} {value}".rstrip()], f"-D {name}={value}")
 
     def _walk_file(self, scan: FileScan, instance: int, start: int = 0, inject_after: int | None = None) -> None:
-        frames: list[_Frame] = []
+        frames: list = []   # conditionals._Frame, innermost last
         items = scan.items
         if inject_after is not None and inject_after < start:
             self._inject_defines()
@@ -377,245 +359,3 @@ class _Walk:
             defs.pop(name, None)
         else:
             defs[name] = macro
-
-    # -- conditionals --------------------------------------------------------------------
-    def _evaluate(self, scan: FileScan, d, site: Site):
-        """1, 0, or None (unknown) for an #if/#elif/#ifdef/#ifndef directive."""
-        parsed = scan.memo.get(d.line)
-        if parsed is None:
-            parsed = scan.memo[d.line] = self._parse_condition(d, site)
-        kind, arg = parsed
-        table = self.table
-        if kind == "name":  # #ifdef / #ifndef
-            table.tested.append(arg)
-            hit = table.lookup(arg)
-            if hit is UNKNOWN:
-                return None
-            return int((hit is not None) == (d.name == "ifdef"))
-        if kind == "compare":  # NAME op NUMBER, the commonest #if: no evaluator needed
-            name, op, number = arg
-            hit = table.lookup(name)
-            body = hit.body if isinstance(hit, Macro) and hit.params is None else ()
-            if len(body) == 1 and _DECIMAL.match(body[0]):
-                table.tested.append(name)
-                return int(_COMPARE[op](int(body[0]), number))
-        return Evaluator(table, bool(self.es), site).evaluate(d.rest)
-
-    @staticmethod
-    def _parse_condition(d, site: Site):
-        toks = tokenize(d.rest)
-        if d.name in ("ifdef", "ifndef"):
-            if len(toks) != 1 or not _DEFINE_NAME.match(toks[0]):
-                raise PreprocessError(f"#{d.name} needs exactly one macro name", site)
-            return ("name", toks[0])
-        if len(toks) == 3 and _DEFINE_NAME.match(toks[0]) and toks[1] in _COMPARE \
-                and _DECIMAL.match(toks[2]):
-            return ("compare", (toks[0], toks[1], int(toks[2])))
-        return ("expr", None)
-
-    def _open_kept(self, frame: _Frame) -> None:
-        frame.kept = True
-        frame.snapshot = (dict(self.table.defs), set(self.once))
-        self.unknown_depth += 1
-
-    def _branch_end(self, frame: _Frame) -> None:
-        """Leaving one branch of a kept group: remember what it changed, restore the state."""
-        defs, once = frame.snapshot
-        cur = self.table.defs
-        frame.touched |= {k for k in cur.keys() | defs.keys() if cur.get(k) is not defs.get(k)}
-        self.maybe_once |= self.once - once
-        self.table.defs = dict(defs)
-        self.once = set(once)
-
-    def _conditional(self, scan: FileScan, instance: int, frames: list, d, active: bool) -> None:
-        site = scan.site(d.line)
-        name = d.name
-        if name in ("if", "ifdef", "ifndef"):
-            frame = _Frame(active, site)
-            frames.append(frame)
-            if not active:
-                frame.done = True
-                return
-            value = self._evaluate(scan, d, site)
-            if value is None:
-                self._open_kept(frame)
-                self._keep(scan, instance, d)
-                frame.taking = True
-            else:
-                frame.taking = frame.done = bool(value)
-            return
-        if not frames:
-            raise PreprocessError(f"#{name} without #if", site)
-        frame = frames[-1]
-        if name == "endif":
-            frames.pop()
-            if frame.kept:
-                self._branch_end(frame)
-                for touched in frame.touched:
-                    self.table.defs[touched] = UNKNOWN
-                self.unknown_depth -= 1
-                self._keep(scan, instance, d)
-            return
-        if frame.seen_else:
-            raise PreprocessError(f"#{name} after #else (the group starts at {frame.site})", site)
-        if name == "else":
-            frame.seen_else = True
-        if not frame.parent_active:
-            return
-        if frame.done:
-            if frame.taking and frame.kept:
-                self._branch_end(frame)
-            frame.taking = False
-            return
-        if frame.kept:
-            self._branch_end(frame)
-        value = 1 if name == "else" else self._evaluate(scan, d, site)
-        if value is None:
-            if frame.kept:
-                self._keep(scan, instance, d)  # #elif stays #elif
-            else:
-                self._open_kept(frame)
-                expr = d.rest.strip()
-                self._emit_rewritten(f"#if {expr}", scan, instance, d)
-            frame.taking = True
-        elif value:
-            if frame.kept:
-                self._emit_rewritten("#else", scan, instance, d) if name == "elif" else self._keep(
-                    scan, instance, d)
-            frame.taking = frame.done = True
-        else:
-            frame.taking = False
-
-    # -- includes ------------------------------------------------------------------------
-    def _include(self, scan: FileScan, instance: int, d, site: Site) -> None:
-        spec = d.rest.strip()
-        if len(spec) >= 2 and ((spec[0] == '"' and spec[-1] == '"') or (spec[0] == "<" and spec[-1] == ">")):
-            name, quoted = spec[1:-1], spec[0] == '"'
-        elif spec[:1] in ('"', "<"):
-            raise PreprocessError(f"unterminated file name in #include {spec}", site, self._chain())
-        else:
-            raise PreprocessError(f'#include expects "file" or <file>, got {spec or "nothing"!r}',
-                                  site, self._chain())
-        if not name:
-            raise PreprocessError("#include with an empty file name", site, self._chain())
-        memo_key = (name, quoted, scan.path)
-        hit = self.memo.get(memo_key)
-        if hit is None:
-            probes_before = len(self.log_probes)
-            path = self._resolve(name, quoted, scan.path, site)
-            try:
-                child = self.cache.get(path, site)
-            except PreprocessError as err:  # bad bytes or an open comment in the included file
-                if not err.included_from:
-                    err.included_from = (site,) + self._chain()
-                raise
-            hit = self.memo[memo_key] = (path, child, tuple(self.log_probes[probes_before:]))
-        else:
-            self.log_probes.extend(hit[2])
-        path, child, _ = hit
-        self.log_scans.append((path, child))
-        self.log_once.append(path)
-        self.stack[-1][1] = d.line + 1
-        if path in self.on_stack:
-            k = [p for p, _ in self.stack].index(path)
-            chain = tuple(Site(p, l) for p, l in self.stack[k:])
-            text = " -> ".join(str(s) for s in chain) + " -> " + display_path(path)
-            kind = "includes itself" if len(chain) == 1 else "include cycle"
-            raise IncludeCycleError(f"{kind}: {text}", site, chain)
-        if path in self.once:
-            return
-        if len(self.stack) >= self.pp.limits.max_include_depth:
-            self.stack.append([path, 0])
-            msg = (f"include depth exceeds {self.pp.limits.max_include_depth}: {self._chain_text()}")
-            self.stack.pop()
-            raise LimitExceededError(msg, site)
-        guard = child.guard
-        if guard is not None:
-            hit = self.table.lookup(guard)
-            if isinstance(hit, Macro):
-                self.table.tested.append(guard)
-                return  # guarded and already defined: the whole file is a no-op
-        self.files.setdefault(path, child.digest)
-        self.sources.setdefault(path, child.lines)
-        wrap = None
-        if child.pragma_once:
-            if self.unknown_depth or path in self.maybe_once:
-                # included on a branch we cannot decide: let the driver skip repeats
-                wrap = "SHADERKIT_ONCE_" + hashlib.sha1(path.encode()).hexdigest()[:12].upper()
-                self.maybe_once.add(path)
-            else:
-                self.once.add(path)
-        if len(self.omap.instances) > self.pp.limits.max_includes:
-            self.stack.append([path, 0])
-            msg = (f"more than {self.pp.limits.max_includes} #include expansions (an include bomb? "
-                   f"repeated includes without guards): {self._chain_text()}")
-            self.stack.pop()
-            raise LimitExceededError(msg, site)
-        memo_ok = not wrap and not self.unknown_depth and not self.out_in_comment
-        store_key = (path, self.roots, self.es, self.version, self.table.target_known)
-        if memo_ok:
-            for entry in reversed(self.pp.expansions.get(store_key, ())):
-                if memo.usable(self, entry):
-                    memo.replay(self, entry, instance, d.line + 1)
-                    return
-        # record from the second walk on: a one-off (cold) run pays nothing for the memo
-        seen = self.pp.walks_seen
-        recording = memo.Recording(self) if memo_ok and seen.get(store_key) else None
-        if memo_ok:
-            seen[store_key] = seen.get(store_key, 0) + 1
-        child_instance = self.omap.add_instance(path, instance, d.line + 1)
-        self.stack.append([path, 0])
-        self.on_stack.add(path)
-        if wrap:
-            self._sync_comment(False)
-            self._emit_injected([f"#ifndef {wrap}", f"#define {wrap}"], "pragma once guard")
-        try:
-            self._walk_file(child, child_instance)
-        except PreprocessError as err:  # an error in the child itself: say how it was reached
-            if not err.included_from and err.site is not None and err.site.path == path:
-                err.included_from = self._chain()
-            raise
-        if wrap:
-            self._sync_comment(False)
-            self._emit_injected(["#endif"], "pragma once guard")
-        self.stack.pop()
-        self.on_stack.discard(path)
-        if recording is not None:
-            memo.remember(self.pp.expansions, store_key, recording.finish(self, path, child))
-
-    def _resolve(self, name: str, quoted: bool, including: str, site: Site) -> str:
-        key = (name, quoted, os.path.dirname(including) if quoted else None, self.roots)
-        loader = self.loader
-        hit = self.cache.resolutions.get(key)
-        if hit is not None and loader.stat_key(hit[0]) not in (None, "dir") and all(
-                loader.stat_key(p) is None for p in hit[1]):
-            self.probes.extend(hit[1])
-            self.log_probes.extend(hit[1])
-            return hit[0]
-        if "\0" in name:
-            raise PreprocessError("NUL byte in #include file name", site, self._chain())
-        bases = ([os.path.dirname(including)] if quoted else []) + list(self.roots)
-        if os.path.isabs(name):
-            bases = [""]
-        probes = []
-        for base in bases:
-            candidate = os.path.normpath(os.path.join(base, name))
-            key_stat = loader.stat_key(candidate)
-            if key_stat is None:
-                probes.append(candidate)
-                continue
-            if key_stat == "dir":
-                raise PreprocessError(f"#include \"{name}\" names a directory: {candidate}",
-                                      site, self._chain())
-            real = loader.canonical(candidate)
-            if not any(real == r or real.startswith(r.rstrip(os.sep) + os.sep) for r in self.roots):
-                raise IncludeEscapeError(
-                    f"#include \"{name}\" resolves to {real}, outside every include root "
-                    f"({', '.join(self.roots)})", site, self._chain())
-            self.cache.resolutions[key] = (real, tuple(probes))
-            self.probes.extend(probes)
-            self.log_probes.extend(probes)
-            return real
-        where = ", ".join(dict.fromkeys(b for b in bases if b)) or "/"
-        raise IncludeNotFoundError(f"cannot find include file \"{name}\" (searched {where})",
-                                   site, self._chain(), probes)
