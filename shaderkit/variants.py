@@ -126,17 +126,6 @@ class VariantResolver:
             self.log.append(self.describe(leaf))
         return visible
 
-    def visible_axes(self, program: Program, stage: str, target: str) -> tuple[str, ...]:
-        """Every axis some variant of the stage can see (the union over the tree)."""
-        seen: set[str] = set()
-        for key in self.all_keys(program):
-            self.stage_unit(program, stage, target, key)
-        path = self.manifest.stage_path(program, stage)
-        for (p, t, _, assigned), visible in self.nodes.items():
-            if p == path and t == target:
-                seen.update(visible)
-        return tuple(sorted(seen))
-
     def resolve(self, key: VariantKey, target: str) -> VariantBuild:
         program = self.manifest.programs.get(key.program)
         if program is None:
