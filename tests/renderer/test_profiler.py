@@ -78,6 +78,34 @@ def test_gpu_query_path_double_buffered(gl_ok, shared_cache, embedded_source):  
     assert len(t["cpu_geometry"].history) == 5 and len(t["cpu_total"].history) == 5
 
 
+def test_stage_timers_nest_in_the_totals_and_json_has_every_stage(gl_ok, shared_cache, embedded_source):  # noqa: F811
+    """Fallback (CPU) timers: per frame the GPU-group stages sum to gpu_total exactly, the
+    CPU-only stages plus gpu_total fit inside cpu_total; with SSAO and shadows every stage of
+    the original runs and the JSON summary names each with a full history."""
+    from renderer.profiler import GPU_TIMERS, TOTAL_TIMERS, FrameProfiler, profile_frames, profiled_pipeline
+    from renderer.settings import RenderSettings
+
+    profiler = FrameProfiler(gl_ok, gpu=False)
+    pipeline = profiled_pipeline(gl_ok, embedded_source, profiler, cache=shared_cache)
+    try:
+        profile_frames(pipeline, profiler, default_camera(), RenderSettings(ssao=True, csm=True), frames=3)
+    finally:
+        pipeline.release()
+        profiler.release()
+    summary = json.loads(json.dumps(profiler.summary()))
+    timers = summary["timers"]
+    assert set(GPU_TIMERS) | set(TOTAL_TIMERS) <= set(timers)
+    cpu_only = [n for n, t in timers.items() if t["group"] == "CPU"]
+    assert {"uniforms", "select", "readback"} <= set(cpu_only)
+    for name, t in timers.items():
+        assert t["frames"] == 3 and len(t["history"]) == 3 and t["min"] >= 0, name
+    for frame in range(3):
+        stages = sum(timers[n]["history"][frame] for n in GPU_TIMERS)
+        assert stages == pytest.approx(timers["gpu_total"]["history"][frame], rel=1e-9)
+        inner = timers["gpu_total"]["history"][frame] + sum(timers[n]["history"][frame] for n in cpu_only)
+        assert inner <= timers["cpu_total"]["history"][frame] * 1.001
+
+
 def test_cli_table_json_and_chart(tmp_path, capsys, jacksboro):  # noqa: F811
     from renderer.profiler import cli_main
 
@@ -99,3 +127,4 @@ def test_cli_usage_errors(argv, capsys, tmp_path):
 
     assert cli_main(argv + ["--out", str(tmp_path / "p.png")]) == 2
     assert "error:" in capsys.readouterr().err
+

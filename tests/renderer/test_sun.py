@@ -275,3 +275,60 @@ def test_benchmark_runs(pvlib_spa, capsys):
     rows = json.loads(capsys.readouterr().out)["rows"]
     assert rows["spa (ours, truncated)"]["max_error_deg"] < SPA_MAX_DEG
     assert rows["suncalc (original)"]["max_error_deg"] > 0.2
+
+
+# --- the issue's acceptance figures ------------------------------------------------------------
+
+def test_spa_within_0_01_deg_of_pvlib_on_100000_random_samples(pvlib_spa):
+    """100,000 (instant, site) pairs 2000-2050, latitudes uniform on the sphere: measured max
+    1.05e-5 deg (target 0.01 deg); ~1 s for pvlib's numpy mode at 1.5e5 instants/s."""
+    t, lat, lon = random_cases(100_000, seed=11)
+    err = _spa_vs_pvlib(pvlib_spa, t, lat, lon)[2]
+    print(f"spa vs pvlib, 1e5 samples: max {err.max():.2e} deg")
+    assert err.max() <= 0.01 and err.max() < SPA_MAX_DEG
+
+
+def test_polar_day_and_night_at_89_9_deg(pvlib_spa):
+    hours = np.arange(0, 24 * 3600, 900.0)
+    for day, lat, sign in (("2024-06-21", 89.9, 1), ("2024-12-21", 89.9, -1),
+                           ("2024-06-21", -89.9, -1), ("2024-12-21", -89.9, 1)):
+        t = utc_seconds(day + "T00:00:00Z") + hours
+        pos, ref, err = _spa_vs_pvlib(pvlib_spa, t, lat, -123.4)
+        assert (np.sign(pos.elevation) == sign).all() and (np.sign(90 - ref["zenith"]) == sign).all()
+        assert np.ptp(pos.elevation) < 0.25 and err.max() < SPA_MAX_DEG  # the sun circles level
+
+
+def test_equator_at_noon_compares_directions(pvlib_spa):
+    # March equinox 2024 (03:06 UTC): local noon at 0 N on the meridian the sun crosses then
+    t = utc_seconds("2024-03-20T03:06:00Z") + np.linspace(-900.0, 900.0, 181)
+    pos, ref, err = _spa_vs_pvlib(pvlib_spa, t, 0.0, 135.0)
+    assert pos.zenith.min() < 0.5 and err.max() < SPA_MAX_DEG
+
+
+def test_sunrise_and_sunset_match_pvlib_rise_set(pvlib_spa):
+    """At pvlib's SPA sunrise/sunset instants the apparent elevation (geometric + refraction)
+    is the rise/set altitude -0.8333 deg."""
+    import pandas as pd
+    from pvlib.solarposition import sun_rise_set_transit_spa
+
+    days = pd.DatetimeIndex(["2024-02-29", "2024-06-21", "2024-12-21", "2035-09-23"], tz="UTC")
+    for lat, lon in (GLOCKNER, (-33.9, 18.4), (52.5, 13.4), (0.0, -78.5)):
+        rst = sun_rise_set_transit_spa(days, lat, lon, delta_t=delta_t_seconds(utc_seconds(
+            "2024-06-21T00:00Z")))
+        for key in ("sunrise", "sunset"):
+            t = np.array([ts.timestamp() for ts in rst[key]])
+            pos = sun_position(np.asarray(t * 1e6, "datetime64[us]"), lat, lon, tz="UTC", algorithm="spa")
+            assert np.abs(pos.apparent_elevation + 0.8333).max() < 0.01, (lat, key)  # measured 0.0025
+
+
+def test_spa_with_and_without_time_zone_against_pvlib_local_index(pvlib_spa):
+    import pandas as pd
+    from pvlib.solarposition import spa_python
+
+    local = pd.date_range("2024-02-28T18:00", "2024-03-01T06:00", freq="37min", tz="Pacific/Auckland")
+    df = spa_python(local, -36.85, 174.76, delta_t=69.0, how="numpy")
+    naive = np.array([ts.tz_localize(None).to_datetime64() for ts in local], "datetime64[us]")
+    for pos in (sun_position(naive, -36.85, 174.76, tz="Pacific/Auckland", algorithm="spa", delta_t=69.0),
+                sun_position([ts.isoformat() for ts in local], -36.85, 174.76, algorithm="spa", delta_t=69.0)):
+        err = direction_error_deg(pos.azimuth, pos.zenith, df["azimuth"].to_numpy(), df["zenith"].to_numpy())
+        assert err.max() < SPA_MAX_DEG
