@@ -20,9 +20,8 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from shaderkit.errors import CompilerUnavailableError
-
 from .gbuffer import _screen_texture
+from .gl_context import gl_function
 
 GL_LOWER_LEFT = 0x8CA1
 GL_NEGATIVE_ONE_TO_ONE = 0x935E
@@ -77,18 +76,7 @@ class DepthGL:
     """glClipControl and glDrawBuffers through eglGetProcAddress (moderngl has neither)."""
 
     def __init__(self):
-        try:
-            egl = ctypes.CDLL("libEGL.so.1")
-        except OSError as err:
-            raise CompilerUnavailableError(f"libEGL.so.1 not loadable: {err}") from None
-        egl.eglGetProcAddress.restype = ctypes.c_void_p
-        egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
-
-        def fn(name, *argtypes):
-            address = egl.eglGetProcAddress(name.encode())
-            if not address:
-                raise CompilerUnavailableError(f"GL function {name} not available")
-            return ctypes.CFUNCTYPE(None, *argtypes)(address)
+        fn = gl_function
 
         u = ctypes.c_uint
         self._clip_control = fn("glClipControl", u, u)

@@ -61,24 +61,27 @@ class TextureFormat(NamedTuple):
     red_type: str
 
 
+def gl_function(name: str, *argtypes):
+    """A GL entry point (returning void) of the current context, through eglGetProcAddress."""
+    try:
+        egl = ctypes.CDLL("libEGL.so.1")
+    except OSError as err:
+        raise CompilerUnavailableError(f"libEGL.so.1 not loadable: {err}") from None
+    egl.eglGetProcAddress.restype = ctypes.c_void_p
+    egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
+    address = egl.eglGetProcAddress(name.encode())
+    if not address:
+        raise CompilerUnavailableError(f"GL function {name} not available")
+    return ctypes.CFUNCTYPE(None, *argtypes)(address)
+
+
 class RawGL:
     """GL entry points for the context current on this thread (the moderngl context)."""
 
     def __init__(self, ctx):
         self.ctx = ctx
-        try:
-            egl = ctypes.CDLL("libEGL.so.1")
-        except OSError as err:
-            raise CompilerUnavailableError(f"libEGL.so.1 not loadable: {err}") from None
-        egl.eglGetProcAddress.restype = ctypes.c_void_p
-        egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
         u, i, p = ctypes.c_uint, ctypes.c_int, ctypes.c_void_p
-
-        def fn(name, *argtypes):
-            address = egl.eglGetProcAddress(name.encode())
-            if not address:
-                raise CompilerUnavailableError(f"GL function {name} not available")
-            return ctypes.CFUNCTYPE(None, *argtypes)(address)
+        fn = gl_function
 
         self._active_texture = fn("glActiveTexture", u)
         self._bind_texture = fn("glBindTexture", u, u)

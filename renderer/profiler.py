@@ -25,7 +25,9 @@ import time
 from collections import deque
 from contextlib import contextmanager
 
-from shaderkit.errors import CompilerUnavailableError, ShaderkitError, UsageError
+from shaderkit.errors import ShaderkitError, UsageError
+
+from .gl_context import gl_function
 
 HISTORY_FRAMES = 240
 AVERAGE_WEIGHT = 1.0 / 60.0
@@ -101,19 +103,8 @@ class _QueryBank:
 
 class _TimerQueryGL:
     def __init__(self):
-        try:
-            egl = ctypes.CDLL("libEGL.so.1")
-        except OSError as err:
-            raise CompilerUnavailableError(f"libEGL.so.1 not loadable: {err}") from None
-        egl.eglGetProcAddress.restype = ctypes.c_void_p
-        egl.eglGetProcAddress.argtypes = [ctypes.c_char_p]
         u, p = ctypes.c_uint, ctypes.c_void_p
-
-        def fn(name, *argtypes):
-            address = egl.eglGetProcAddress(name.encode())
-            if not address:
-                raise CompilerUnavailableError(f"GL function {name} not available")
-            return ctypes.CFUNCTYPE(None, *argtypes)(address)
+        fn = gl_function
 
         self._gen = fn("glGenQueries", ctypes.c_int, p)
         self._delete = fn("glDeleteQueries", ctypes.c_int, p)

@@ -23,7 +23,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Iterable, Mapping
 
-from shaderkit.compilers import MesaCompiler, _driver_text, _KeepIncludes
+from shaderkit.compilers import MesaCompiler, link_program
 from shaderkit.diagnostics import format_text
 from shaderkit.errors import ShaderSourceError
 from shaderkit.programs import Manifest, load_manifest
@@ -233,13 +233,9 @@ class ProgramCache:
     def _link(self, build: VariantBuild) -> tuple[CompiledProgram | None, str | None]:
         import moderngl
 
-        texts = {stage: _driver_text(unit.text) for stage, unit in build.units.items()}
         start = time.perf_counter()
         try:
-            with _KeepIncludes(self.ctx, texts.values()):
-                program = self.ctx.program(vertex_shader=texts.get("vertex"),
-                                           fragment_shader=texts.get("fragment"),
-                                           geometry_shader=texts.get("geometry"))
+            program = link_program(self.ctx, {stage: unit.text for stage, unit in build.units.items()})
         except moderngl.Error as err:
             self.stats.failures += 1
             return None, self._mapped_error(build, str(err))

@@ -14,7 +14,7 @@ import re
 import time
 from dataclasses import dataclass, field
 
-from shaderkit.compilers import MesaCompiler, _driver_text, _KeepIncludes, _version_of, partner_source
+from shaderkit.compilers import MesaCompiler, _version_of, link_program, with_partner_stages
 from shaderkit.diagnostics import Diagnostic, format_text
 from shaderkit.origin import OriginMap
 from shaderkit.unit import LineDirective, Unit
@@ -87,20 +87,11 @@ def compile_revision(revision, ctx, target: str = "gl330", *, keep: bool = False
         hit = done.get(entry["program"])
         if hit is None:
             units = revision.units(entry["stages"])
-            texts = {s: u.text for s, u in units.items()}
-            if "compute" not in texts:
-                for stage in ("vertex", "fragment"):
-                    texts.setdefault(stage, partner_source(stage, *_version_of(next(iter(units.values())))))
-            texts = {s: _driver_text(t) for s, t in texts.items()}
+            texts = with_partner_stages({s: u.text for s, u in units.items()},
+                                        *_version_of(next(iter(units.values()))))
             start = time.perf_counter()
             try:
-                with _KeepIncludes(ctx, texts.values()):
-                    if "compute" in texts:
-                        prog = ctx.compute_shader(texts["compute"])
-                    else:
-                        prog = ctx.program(vertex_shader=texts.get("vertex"),
-                                           fragment_shader=texts.get("fragment"),
-                                           geometry_shader=texts.get("geometry"))
+                prog = link_program(ctx, texts)
                 log, diags = "", []
             except moderngl.Error as err:
                 prog, log = None, str(err)

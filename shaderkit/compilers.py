@@ -143,6 +143,29 @@ class _KeepIncludes:
                 self.includes[name] = old
 
 
+def link_program(ctx, sources: dict):
+    """A moderngl program (or compute shader) from flattened stage texts; raises moderngl.Error.
+
+    The one place the project hands texts to moderngl: it keeps line numbers and leaves
+    ``#include`` text alone (see ``_driver_text`` and ``_KeepIncludes``).
+    """
+    texts = {s: _driver_text(t) for s, t in sources.items()}
+    with _KeepIncludes(ctx, texts.values()):
+        if "compute" in texts:
+            return ctx.compute_shader(texts["compute"])
+        return ctx.program(vertex_shader=texts.get("vertex"), fragment_shader=texts.get("fragment"),
+                           geometry_shader=texts.get("geometry"))
+
+
+def with_partner_stages(texts: dict, version: int, es: bool) -> dict:
+    """A lone vertex or fragment text completed by a minimal partner, for linking."""
+    texts = dict(texts)
+    if "compute" not in texts:
+        for stage in ("vertex", "fragment"):
+            texts.setdefault(stage, partner_source(stage, version, es))
+    return texts
+
+
 class MesaCompiler:
     """Compiles and links through the one headless context (created on first use, then reused)."""
 
@@ -172,17 +195,9 @@ class MesaCompiler:
     def _build(self, sources: dict) -> tuple[str | None, float]:
         import moderngl
 
-        ctx = self.ctx
-        texts = {s: _driver_text(t) for s, t in sources.items()}
         start = time.perf_counter()
         try:
-            with _KeepIncludes(ctx, texts.values()):
-                if "compute" in texts:
-                    prog = ctx.compute_shader(texts["compute"])
-                else:
-                    prog = ctx.program(vertex_shader=texts.get("vertex"),
-                                       fragment_shader=texts.get("fragment"),
-                                       geometry_shader=texts.get("geometry"))
+            prog = link_program(self.ctx, sources)
         except moderngl.Error as err:
             return str(err), time.perf_counter() - start
         seconds = time.perf_counter() - start
@@ -190,12 +205,8 @@ class MesaCompiler:
         return None, seconds
 
     def _graphics(self, units: dict) -> CompileResult:
-        sources = {s: u.text for s, u in units.items()}
-        any_unit = next(iter(units.values()))
-        if "compute" not in units:
-            for stage in ("vertex", "fragment"):
-                if stage not in sources:
-                    sources[stage] = partner_source(stage, *_version_of(any_unit))
+        sources = with_partner_stages({s: u.text for s, u in units.items()},
+                                      *_version_of(next(iter(units.values()))))
         error, seconds = self._build(sources)
         if error is None:
             return CompileResult(True, [], seconds)
