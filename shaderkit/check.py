@@ -131,8 +131,8 @@ def _compile_task(task) -> tuple[str, list[Diagnostic]]:
         state.update(root=root, pp=Preprocessor([root]), compilers=_Compilers())
     units = {}
     try:
-        for stage, (path, defines) in stages.items():
-            units[stage] = state["pp"].preprocess(path, defines=defines, target=target)
+        for stage, (path, defines, decided) in stages.items():
+            units[stage] = state["pp"].preprocess(path, defines=defines, decided=decided, target=target)
     except ShaderSourceError as err:
         return ident, [error_diagnostic(err)]
     return ident, state["compilers"].compile(units, target)
@@ -153,7 +153,7 @@ def check_variants(manifest_path: str, which="all", targets=None, jobs: int | No
     tasks = []
     for (target, phash), keys in sorted(by_program.items()):
         b = builds[(keys[0], target)]
-        stages = {s: (u.path, dict(u.defines)) for s, u in b.units.items()}
+        stages = {s: (u.path, dict(u.defines), dict(u.decided)) for s, u in b.units.items()}
         tasks.append((f"{target}:{phash}", builder.manifest.root, target, stages))
     report = CheckReport()
     jobs = jobs or max(1, min(len(tasks), os.cpu_count() or 1))

@@ -92,12 +92,14 @@ class Preprocessor:
         self.include_dirs = tuple(self.cache.loader.canonical(os.path.abspath(d)) for d in include_dirs)
 
     def preprocess(self, path: str, *, defines: dict | None = None, target: str | None = None,
-                   unknown=()) -> Unit:
+                   unknown=(), decided: dict | None = None) -> Unit:
+        """``decided``: values that decide conditionals but get no ``#define`` line, for names
+        the flattened text does not use (the caller checks; the variant tree does)."""
         # The walk allocates many small lists and frees none: collector passes are pure cost.
         enabled = gc.isenabled()
         gc.disable()
         try:
-            return _Walk(self, path, defines or {}, target, unknown).run()
+            return _Walk(self, path, defines or {}, target, unknown, decided or {}).run()
         finally:
             if enabled:
                 gc.enable()
@@ -111,7 +113,7 @@ def preprocess(path, *, include_dirs=(), defines=None, target=None, unknown=(),
 
 
 class _Walk(ConditionalsMixin, IncludesMixin):
-    def __init__(self, pp: Preprocessor, path: str, defines: dict, target, unknown):
+    def __init__(self, pp: Preprocessor, path: str, defines: dict, target, unknown, decided=None):
         self.pp = pp
         self.cache = pp.cache
         self.loader = pp.cache.loader
@@ -125,6 +127,9 @@ class _Walk(ConditionalsMixin, IncludesMixin):
             if "\n" in value:
                 raise UsageError(f"-D {name}: value contains a newline")
         self.unknown = tuple(unknown)
+        self.decided = {str(k): str(v) for k, v in (decided or {}).items()}
+        for name in self.decided:
+            check_define_name(name)
         self.chunks: list[list[str]] = []
         self.omap = OriginMap()
         self.out_bytes = 0
@@ -254,7 +259,7 @@ class _Walk(ConditionalsMixin, IncludesMixin):
             es=self.es, defines=dict(self.defines), files=self.files,
             tested=frozenset(self.table.tested), sources=self.sources,
             line_directives=tuple(self.line_directives), define_lines=self.define_lines,
-            probes=tuple(self.probes))
+            probes=tuple(self.probes), decided=dict(self.decided))
 
     def _setup_macros(self, file_version, version_rest: str) -> None:
         known = self.version is not None
@@ -268,6 +273,8 @@ class _Walk(ConditionalsMixin, IncludesMixin):
                 compat = "compatibility" in version_rest
                 name = "GL_compatibility_profile" if compat else "GL_core_profile"
                 defs[name] = Macro(name, ("1",), origin="target")
+        for name, value in self.decided.items():
+            defs[name] = Macro(name, tuple(tokenize(value)), origin="define")
         for name, value in self.defines.items():
             defs[name] = Macro(name, tuple(tokenize(value)), origin="define")
         for name in self.unknown:  # after -D: a caller may inject a value yet keep its branches

@@ -43,6 +43,7 @@ class Unit:
     line_directives: tuple[LineDirective, ...] = ()
     define_lines: dict[str, int] = field(default_factory=dict)   # -D name -> output line
     probes: tuple[str, ...] = ()               # include candidates that did not exist
+    decided: dict[str, str] = field(default_factory=dict)  # values that decided #ifs, not written
 
     # -- line mapping --------------------------------------------------------------------
     def driver_line_to_output(self, line: int, source: int | None = None) -> int | None:

@@ -71,8 +71,11 @@ class VariantResolver:
         self.pp = preprocessor or Preprocessor([manifest.root])
         self.nodes: dict[tuple, tuple[str, ...]] = {}      # node -> axes still visible
         self.node_deps: dict[tuple, frozenset[str]] = {}   # files and probes of its scan
-        self.units: dict[tuple, Unit] = {}                # (path, target, assigned) -> leaf text
+        self.units: dict[tuple, Unit] = {}                # (path, target, assigned, decided) -> leaf
         self.by_file: dict[str, set] = {}                 # file or probe -> leaf keys
+        self.children: dict[tuple, tuple] = {}            # (node, axis, value) -> child node
+        self.siblings: dict[tuple, tuple] = {}            # (node, axis, text hash) -> child node
+        self.written_axes: set[tuple] = set()             # (file, target, axis) used in code
         self.dropped: list[Unit] = []                     # leaves the last invalidation removed
         self.log: list[str] = []                          # every preprocess run, in order
 
@@ -97,26 +100,62 @@ class VariantResolver:
         path = self.manifest.stage_path(program, stage)
         names = tuple(a.name for a in program.axes if a.applies_to(target))
         values = key.defines
-        assigned: tuple = ()
+        node = (path, target, names, (), frozenset())
         while True:
-            node = (path, target, names, assigned)
             visible = self.nodes.get(node)
-            if visible is None or (not visible and (path, target, assigned) not in self.units):
-                visible = self._scan(node)
+            if visible is None or (not visible and _leaf(node) not in self.units):
+                self._scan(node)
+                visible = self.nodes[node]
             if not visible:
-                return self.units[(path, target, assigned)]
-            assigned = tuple(sorted(assigned + ((visible[0], values[visible[0]]),)))
+                return self.units[_leaf(node)]
+            node = self._child(node, visible[0], values[visible[0]])
 
-    def _scan(self, node: tuple) -> tuple[str, ...]:
-        path, target, names, assigned = node
+    def _child(self, node: tuple, axis: str, value: int) -> tuple:
+        """The node below ``node`` for axis = value; equivalent siblings share one subtree.
+
+        An axis whose value only decided conditionals (its name is gone from the text) is
+        passed as decided, without a #define line; siblings whose texts are then equal have
+        equal subtrees (every later decision sees the same text), so the first one serves all.
+        """
+        memo = (node, axis, value)
+        hit = self.children.get(memo)
+        if hit is not None and hit in self.nodes:
+            return hit
+        path, target, names, assigned, decided = node
+        child_assigned = tuple(sorted(assigned + ((axis, value),)))
+        written = (path, target, names, child_assigned, decided)
+        if (path, target, axis) in self.written_axes:
+            child = written
+            self._scan(child)
+        else:
+            child = (path, target, names, child_assigned, decided | {axis})
+            unit = self._scan(child)
+            if axis in unit.used_identifiers:  # the code itself uses it: it needs its define
+                self.written_axes.add((path, target, axis))
+                child = written
+                self._scan(child)
+            else:
+                sig = (node, axis, unit.text_hash)
+                rep = self.siblings.get(sig)
+                if rep is not None and rep in self.nodes:
+                    child = rep
+                else:
+                    self.siblings[sig] = child
+        self.children[memo] = child
+        return child
+
+    def _scan(self, node: tuple) -> Unit:
+        path, target, names, assigned, decided = node
         known = dict(assigned)
         rest = [n for n in names if n not in known]
-        unit = self.pp.preprocess(path, target=target, defines=known, unknown=rest)
+        unit = self.pp.preprocess(path, target=target, unknown=rest,
+                                  defines={n: v for n, v in assigned if n not in decided},
+                                  decided={n: v for n, v in assigned if n in decided})
         used = unit.used_identifiers
         visible = tuple(n for n in rest if n in used)
         self.nodes[node] = visible
         self.node_deps[node] = frozenset(unit.files) | frozenset(unit.probes)
-        leaf = (path, target, assigned)
+        leaf = _leaf(node)
         if visible:
             self.log.append(self.describe(leaf) + " (axis scan)")
         else:
@@ -124,7 +163,7 @@ class VariantResolver:
             for dep in (*unit.files, *unit.probes):
                 self.by_file.setdefault(dep, set()).add(leaf)
             self.log.append(self.describe(leaf))
-        return visible
+        return unit
 
     def resolve(self, key: VariantKey, target: str) -> VariantBuild:
         program = self.manifest.programs.get(key.program)
@@ -155,14 +194,22 @@ class VariantResolver:
         for node, deps in list(self.node_deps.items()):
             if structural & deps:
                 del self.nodes[node], self.node_deps[node]
+        if structural:  # links to dropped nodes are recomputed on the way down
+            self.children = {k: v for k, v in self.children.items() if k[0] in self.nodes and v in self.nodes}
+            self.siblings = {k: v for k, v in self.siblings.items() if k[0] in self.nodes and v in self.nodes}
         return {k: "depends on " + ", ".join(sorted(v)) for k, v in reasons.items()}
 
     def _rel(self, path: str) -> str:
         return os.path.relpath(path, self.manifest.root)
 
     def describe(self, leaf: tuple) -> str:
-        path, target, assigned = leaf
+        path, target, assigned, _ = leaf
         return f"{self._rel(path)}@{target}[{','.join(f'{k}={v}' for k, v in assigned)}]"
+
+
+def _leaf(node: tuple) -> tuple:
+    path, target, _, assigned, decided = node
+    return (path, target, assigned, decided)
 
 
 @dataclass

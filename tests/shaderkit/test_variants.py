@@ -75,7 +75,9 @@ def test_untested_define_does_not_change_the_hash(project):
     a = resolver.resolve(resolver.key(prog, {"MODE": 1, "UNUSED": 0}), "gl330")
     b = resolver.resolve(resolver.key(prog, {"MODE": 1, "UNUSED": 3, "FOG": 1}), "gl330")
     assert a.program_hash == b.program_hash and a.units["fragment"] is b.units["fragment"]
-    assert "#define MODE 1" in a.units["fragment"].lines and "UNUSED" not in a.units["fragment"].text
+    # MODE only decided conditionals: the text carries no #define the driver could see
+    assert "color = vec4(leaf());" in a.units["fragment"].text and "MODE" not in a.units["fragment"].text
+    assert "UNUSED" not in a.units["fragment"].text
 
 
 def test_strict_defines(project):
