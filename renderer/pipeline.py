@@ -283,6 +283,7 @@ class Pipeline:
             samplers = {name: unit for name, unit in UNIT.items()}
             samplers.update({f"shadow_map_{i}": SHADOW_UNIT0 + i for i in range(4)})
             samplers.update(settings.height_line_uniforms())
+            samplers["shadow_readout"] = int(settings.shadow_readout)  # compose's shadow-term debug output
             self._screen(handles["compose"], t.output.fbo, textures, **samplers, **shadow_uniforms)
         with self._stage("readback"):
             image = t.output.read_rgb()

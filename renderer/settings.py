@@ -53,14 +53,18 @@ class RenderSettings:
     ssao_method: str = "kernel"        # "kernel" (the original) or "horizon" (slices about world up)
     ssao_sample_falloff: bool = False  # fewer kernel samples with distance
     ssao_half_res: bool = False        # half resolution + depth-aware upsampling
+    ssao_sample_guard: bool = False    # kernel: skip off-screen/behind samples, sky unoccluded, tangent-plane test
+    ssao_blur_sky: bool = False        # the blur gives sky texels weight 0 (the original blurs them in)
     csm: bool = False
     shadow_cascades: int = 4
     shadow_map_size: int = 4096
     csm_far_fix: bool = False          # the original shadows everything beyond 100 km
+    csm_horizon_fix: bool = False      # True: sun below the horizon shadows all (the original lets the map decide)
     csm_skip_empty: bool = False       # draw only cascades that hold visible tiles
     raymarch_shadows: bool = False     # ray march the height tiles in compose (replaces csm)
     shadow_ray_steps: int = 64
     heightmap_size: int = 2048         # texels per side of the ray-marched heightmap
+    shadow_readout: bool = False       # debug: compose writes (shadow, shadow, 1) on terrain, 0 on sky
     compact_gbuffer: bool = False      # positions from reverse-Z D32F depth, no RGBA32F target
     height_lines: int = 0              # 0 off, 1 the original's, 2 true metres (HEIGHT_LINES)
     height_lines_interval: float = 100.0   # true metres between lines (2 only)
@@ -125,8 +129,10 @@ class RenderSettings:
             "SHADOW_CASCADES": self.shadow_cascades, "HEIGHT_LINES": int(self.height_lines),
             "SSAO_BLUR_FIX": int(self.ssao_blur_fix), "SSAO_METHOD": SSAO_METHODS[self.ssao_method],
             "SSAO_SAMPLE_FALLOFF": int(self.ssao_sample_falloff), "SSAO_RESOLUTION": 2 if self.ssao_half_res else 1,
-            "CSM_FAR_FIX": int(self.csm_far_fix), "SHADOW_RAYMARCH": int(self.raymarch_shadows),
+            "CSM_FAR_FIX": int(self.csm_far_fix),
+            "CSM_HORIZON_FIX": int(self.csm_horizon_fix), "SHADOW_RAYMARCH": int(self.raymarch_shadows),
             "SHADOW_RAY_STEPS": self.shadow_ray_steps, "POSITION_FROM_DEPTH": int(self.compact_gbuffer),
+            "SSAO_SAMPLE_GUARD": int(self.ssao_sample_guard), "SSAO_BLUR_SKY": int(self.ssao_blur_sky),
         }
 
     def height_line_uniforms(self) -> dict:

@@ -42,8 +42,12 @@ class SsaoPasses:
         textures, samplers = self.gbuffer_inputs()
         self.screen(ssao, first.fbo, {**textures, u["texin_normal"]: g["normal"], u["texin_noise"]: self.noise()},
                     **samplers, texin_normal=u["texin_normal"], texin_noise=u["texin_noise"])
-        self.screen(handles["ssao_blur_0"], second.fbo, {u["texin_ssao"]: first.texture}, texin_ssao=u["texin_ssao"])
-        self.screen(handles["ssao_blur_1"], first.fbo, {u["texin_ssao"]: second.texture}, texin_ssao=u["texin_ssao"])
+        # SSAO_BLUR_SKY 1 reads the G-buffer's positions (unused, hence dropped, otherwise)
+        blur_in, blur_samplers = (textures, samplers) if settings.ssao_blur_sky else ({}, {})
+        self.screen(handles["ssao_blur_0"], second.fbo, {**blur_in, u["texin_ssao"]: first.texture},
+                    **blur_samplers, texin_ssao=u["texin_ssao"])
+        self.screen(handles["ssao_blur_1"], first.fbo, {**blur_in, u["texin_ssao"]: second.texture},
+                    **blur_samplers, texin_ssao=u["texin_ssao"])
         if not settings.ssao_half_res:
             return first.texture
         self.screen(handles["ssao_upsample"], full[0].fbo, {**textures, u["texin_ssao"]: first.texture},

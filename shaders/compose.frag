@@ -10,11 +10,14 @@
 // original), the shadow map thumbnails (overlay_shadowmaps_enabled), the height lines.
 // Overlays: 100 decoded normal * 0.5 + 0.5, 101 steepness colours, 102 the SSAO value (1 without
 // SSAO), 103 hash of the cascade index (0xFFFFFFFF without a cascade); alpha * overlay_strength.
+// shadow_readout != 0 (debug, RenderSettings.shadow_readout): the output is (shadow term, shadow
+// term, 1) on terrain and 0 on the sky, after everything else (0 lit .. 1 shadowed, 0 without shadows).
 //
 // Position and distance come from gbuffer_position.glsl (RGBA32F target or reverse-Z depth).
 // Uniforms: texin_albedo (RGB8), texin_position (RGBA32F) or texin_depth, texin_normal (RG16UI),
 //           texin_atmosphere (1 x H), texin_ssao (R8, SSAO_ENABLED), shadow_map_* (CSM_ENABLED,
-//           see csm.glsl), texin_heightmap + heightmap_* (SHADOW_RAYMARCH), plus the UBOs.
+//           see csm.glsl), texin_heightmap + heightmap_* (SHADOW_RAYMARCH), shadow_readout (int),
+//           plus the UBOs.
 //           G-buffer textures NEAREST.
 // Defines read:
 //   OVERLAY_MODE         int  default 0  acts on 100-103 (see overlay_modes.glsl)
@@ -23,6 +26,7 @@
 //   CSM_ENABLED          int  default 0  0, 1
 //   SHADOW_CASCADES      int  default 4  1..4; read only with CSM_ENABLED 1 (csm.glsl)
 //   CSM_FAR_FIX          int  default 0  read only with CSM_ENABLED 1 (csm.glsl)
+//   CSM_HORIZON_FIX      int  default 0  read only with CSM_ENABLED 1 (csm.glsl)
 //   SHADOW_RAYMARCH      int  default 0  0, 1; 1 replaces the cascades (CSM_ENABLED ignored)
 //   SHADOW_RAY_STEPS     int  default 64 read only with SHADOW_RAYMARCH 1
 //   POSITION_FROM_DEPTH  int  default 0  see gbuffer_position.glsl
@@ -82,6 +86,7 @@
 uniform lowp sampler2D texin_albedo;
 uniform highp usampler2D texin_normal;
 uniform lowp sampler2D texin_atmosphere;
+uniform int shadow_readout;
 #if SSAO_ENABLED == 1
 uniform lowp sampler2D texin_ssao;
 #endif
@@ -132,8 +137,8 @@ void main() {
 #endif
     int shadow_layer = -1;
     highp vec3 shaded = vec3(0.0);
+    highp float shadow_term = 0.0;
     if (dist > 0.0) {
-        highp float shadow_term = 0.0;
 #if CSM_ENABLED == 1 && SHADOW_RAYMARCH == 0
         shadow_term = csm_shadow_term(pos_cws, normal, shadow_layer);
 #endif
@@ -169,4 +174,5 @@ void main() {
     colour = apply_height_lines(colour, pos_cws, normal, dist);
 #endif
     out_color = vec4(colour, 1.0);
+    if (shadow_readout != 0) out_color = dist > 0.0 ? vec4(shadow_term, shadow_term, 1.0, 1.0) : vec4(0.0);
 }

@@ -7,6 +7,12 @@
 // plane, so as coded everything beyond the last plane (100 km) counts as shadowed: the
 // original's bug, kept on purpose. There the cascade index is -1 (the 103 overlay hashes that).
 // CSM_FAR_FIX 1: beyond the last plane the term is 0 (lit); nothing nearer changes.
+// CSM_HORIZON_FIX 1: with the sun on or below the horizon (sun_light_dir.z >= 0) the term is 1
+// everywhere. The map cannot get this right: on a heightfield the ray to such a sun runs under the
+// terrain, so the occluder is the terrain's underside, often the receiver's own surface within the
+// bias (the plain, a flank's foot), or tiles outside the frame's set (behind the camera): 1.7 % of
+// a sun-facing flank stayed lit at -3 deg. Exact for the renderer's flat world (as the ground truth
+// and heightfield_shadow.glsl); nothing changes with the sun above the horizon.
 // Shadow maps: one sampler2D per cascade (compare mode off, depth in .r; the original avoided
 // texture arrays for WebGL), GL depth range [-1, 1] -> [0, 1].
 // csm_debug_thumbnails: overlay_shadowmaps_enabled draws the maps in the left column.
@@ -15,6 +21,7 @@
 // Defines read:
 //   SHADOW_CASCADES  int  default 4  1..4 (the UBO holds 4 matrices and 5 planes)
 //   CSM_FAR_FIX      int  default 0  0 the original (shadowed beyond the last plane), 1 lit there
+//   CSM_HORIZON_FIX  int  default 0  0 the original (the map decides), 1 sun below the horizon: shadowed
 // Includes: ubo/camera_config.glsl, ubo/shared_config.glsl, ubo/shadow_config.glsl
 #pragma once
 
@@ -33,6 +40,12 @@
 #endif
 #if CSM_FAR_FIX != 0 && CSM_FAR_FIX != 1
 #error CSM_FAR_FIX must be 0 or 1
+#endif
+#ifndef CSM_HORIZON_FIX
+#define CSM_HORIZON_FIX 0
+#endif
+#if CSM_HORIZON_FIX != 0 && CSM_HORIZON_FIX != 1
+#error CSM_HORIZON_FIX must be 0 or 1
 #endif
 
 uniform highp sampler2D shadow_map_0;
@@ -76,6 +89,9 @@ highp float csm_shadow_term(highp vec3 pos_cws, highp vec3 normal, out int layer
     highp float last_near = shadow.cascade_planes[SHADOW_CASCADES - 1];
     highp float last_far = shadow.cascade_planes[SHADOW_CASCADES];
     highp float alpha = csm_falloff(depth_cam, last_near + (last_far - last_near) / 2.0, last_far);
+#if CSM_HORIZON_FIX == 1
+    if (conf.sun_light_dir.z >= 0.0) return 1.0;  // no terrain point sees a sun below the horizon
+#endif
 #if CSM_FAR_FIX == 1
     if (layer < 0) return 0.0;
 #else

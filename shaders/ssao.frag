@@ -10,6 +10,13 @@
 // the CPU; SSAO_KERNEL_SIZE replaces the original's runtime ssao_kernel (5..64).
 // SSAO_SAMPLE_FALLOFF 1 (method 0): every 2^k-th kernel sample only, k = clamp(log2(dist / 2 km),
 // 0, 3): full count below 4 km, 1/8 beyond 16 km (distant AO matters less, McGuire 2011).
+// SSAO_SAMPLE_GUARD 1 (method 0; not the original): samples behind the camera or off screen are
+// skipped (not counted), samples whose ray meets sky count as unoccluded, and a sample counts as
+// occluded only if it also lies below the tangent plane of the G-buffer point at its texel (one
+// texel covers a long footprint at grazing angles, so the texel-centre distance alone calls
+// samples just above a plane occluded). On a flat plane the original darkens to 0.03 within
+// 20 m of a low camera (behind/off-screen/sky samples) and to ~0.5 next to the horizon line
+// (texel footprint); tests/renderer/test_effects_hard_cases.py. One more fetch per sample.
 // SSAO_METHOD 1, horizon slices (GTAO-style, but slices about world up since the scene is a
 // heightfield): SSAO_HORIZON_DIRECTIONS azimuths (rotated per pixel by the noise), each marched
 // in N / directions steps to the radius; the G-buffer point at each step's projection raises
@@ -28,6 +35,7 @@
 //   SSAO_KERNEL_SIZE     int  default 32  1..64 (axis values 8, 16, 32, 64): samples per pixel
 //   SSAO_METHOD          int  default 0   0 kernel (original), 1 horizon slices
 //   SSAO_SAMPLE_FALLOFF  int  default 0   0, 1 (read with SSAO_METHOD 0)
+//   SSAO_SAMPLE_GUARD    int  default 0   0 the original's test, 1 guarded (read with SSAO_METHOD 0)
 //   SSAO_RESOLUTION      int  default 1   1 full, 2 half
 //   POSITION_FROM_DEPTH  int  default 0   see gbuffer_position.glsl
 //   OCTAHEDRAL_ENCODER   int  default 0   must match the geometry pass (see encoder.glsl)
@@ -72,6 +80,12 @@ uniform highp vec3 samples[SSAO_KERNEL_SIZE];
 #if SSAO_SAMPLE_FALLOFF != 0 && SSAO_SAMPLE_FALLOFF != 1
 #error SSAO_SAMPLE_FALLOFF must be 0 or 1
 #endif
+#ifndef SSAO_SAMPLE_GUARD
+#define SSAO_SAMPLE_GUARD 0
+#endif
+#if SSAO_SAMPLE_GUARD != 0 && SSAO_SAMPLE_GUARD != 1
+#error SSAO_SAMPLE_GUARD must be 0 or 1
+#endif
 #else
 #ifndef SSAO_HORIZON_DIRECTIONS
 #define SSAO_HORIZON_DIRECTIONS 4
@@ -111,14 +125,30 @@ highp float ssao_kernel(highp vec3 pos_cws, highp float dist, highp vec3 normal,
     for (int i = 0; i < SSAO_KERNEL_SIZE; i += stride) {
         highp vec3 sample_cws = pos_cws + tbn * samples[i] * radius;
         highp float sample_gt_dist = length(sample_cws);
+#if SSAO_SAMPLE_GUARD == 1
+        // behind the camera or off screen: the G-buffer knows nothing there, the sample is skipped
+        highp vec4 clip = camera.view_proj * vec4(sample_cws, 1.0);
+        if (clip.w <= 0.0 || any(greaterThan(abs(clip.xy), vec2(clip.w)))) continue;
+        highp vec2 sample_uv = clip.xy / clip.w * 0.5 + 0.5;
+        highp vec4 hit = gbuffer_position(sample_uv);
+        taken += 1.0;
+        if (hit.w < 0.0) continue;  // its ray meets no terrain: open sky, unoccluded
+        highp float sample_dist = hit.w;
+        // a texel stands for a whole footprint (long at grazing angles): occluded only if the
+        // sample also lies below the tangent plane of the point that texel stores
+        highp vec3 hit_normal = octahedral_decode(texture(texin_normal, sample_uv).xy);
+        bool below = dot(sample_cws - hit.xyz, hit_normal) < -bias;
+#else
         highp float sample_dist = gbuffer_position(ssao_project(sample_cws).xy).w;
+        const bool below = true;
+        taken += 1.0;
+#endif
         highp float range_check = 1.0;
         if (conf.ssao_range_check != 0u)
             range_check = smoothstep(0.0, 1.0, radius / abs(dist - sample_dist));
-        occlusion += (sample_gt_dist >= sample_dist + bias ? 1.0 : 0.0) * range_check;
-        taken += 1.0;
+        occlusion += (sample_gt_dist >= sample_dist + bias && below ? 1.0 : 0.0) * range_check;
     }
-    occlusion = 1.0 - occlusion / taken;
+    occlusion = taken > 0.0 ? 1.0 - occlusion / taken : 1.0;
     return occlusion * occlusion * occlusion;
 }
 #else

@@ -25,7 +25,35 @@ SSAO_VARIANTS = {
     "horizon_half": {"ssao_method": "horizon", "ssao_half_res": True, "ssao_blur_fix": True},
     "compact_horizon": {"ssao_method": "horizon", "compact_gbuffer": True},
 }
-SHADOWS = {"csm": {"csm": True, "csm_far_fix": True, "shadow_map_size": 2048},
+# the named fixes of the flat-plane failures (neither is the original's): SSAO_SAMPLE_GUARD (kernel
+# only: behind/off-screen samples skipped, sky unoccluded, tangent-plane test) and SSAO_BLUR_SKY
+GUARDED = {"ssao_blur_sky": True}
+GUARDED_KERNEL = {"ssao_sample_guard": True, "ssao_blur_sky": True}
+
+
+def _guarded(name: str) -> dict:
+    kw = SSAO_VARIANTS[name]
+    return {**kw, **(GUARDED if kw.get("ssao_method") == "horizon" else GUARDED_KERNEL)}
+
+
+# why the original fails the flat plane (diagnosed; numpy reproduction of the kernel in the issue)
+_ORIGINAL_KERNEL_FLAT = (
+    "the original's kernel test: at 1-20 m from a camera 0.7 m up, of 32 samples ~4 lie behind the camera, "
+    "~9 project off screen (clamped onto the border texels), 3-11 onto sky (w = -1): all count as occluded "
+    "(AO 0.03-0.1); by the horizon line the texel-centre distance calls samples just above the plane "
+    "occluded (~4 of 32, AO ~0.5); the blur bleeds the sky's ssao_falloff_to_value into the last row")
+_ORIGINAL_HORIZON_FLAT = (
+    "the original's blur: sky texels hold ssao_falloff_to_value (0.5) and the Gaussian mixes it into "
+    "the last terrain rows below the horizon (AO 0.87-0.92 there; 1.0 without blur)")
+
+
+def _original_flat_param(name: str):
+    reason = _ORIGINAL_HORIZON_FLAT if SSAO_VARIANTS[name].get("ssao_method") == "horizon" else _ORIGINAL_KERNEL_FLAT
+    return pytest.param(name, "original", marks=pytest.mark.xfail(reason=reason, strict=True),
+                        id=f"{name}-original")
+
+
+SHADOWS = {"csm": {"csm": True, "csm_far_fix": True, "csm_horizon_fix": True, "shadow_map_size": 2048},
            "raymarch": {"raymarch_shadows": True, "heightmap_size": 1024}}
 TOLERANCES = {
     "flat_ao_min": 0.99,            # the issue's bound; R8 rounding is 1/255
@@ -186,16 +214,17 @@ def test_reverse_z_orders_400k_pairs_0_01_percent_apart():
 
 
 # -- AO ---------------------------------------------------------------------------------------
-@pytest.mark.xfail(reason="OPEN: every variant darkens the ~1 m pixels (min 0.04-0.92); suspected: the 20 m SSAO ball reaches behind the near plane", strict=True)
-@pytest.mark.parametrize("name", sorted(SSAO_VARIANTS))
-def test_flat_plane_ao_from_1_m_to_50_km_and_at_the_screen_borders(gl_ok, flat, name):
+@pytest.mark.parametrize("name, fix", [_original_flat_param(n) for n in sorted(SSAO_VARIANTS)]
+                         + [pytest.param(n, "guarded", id=f"{n}-guarded") for n in sorted(SSAO_VARIANTS)])
+def test_flat_plane_ao_from_1_m_to_50_km_and_at_the_screen_borders(gl_ok, flat, name, fix):
+    kw = _guarded(name) if fix == "guarded" else SSAO_VARIANTS[name]
     camera = _near_and_far_camera()
-    flat.render(camera, _settings(ssao=True, **SSAO_VARIANTS[name]))
-    pos = _positions(flat) if not SSAO_VARIANTS[name].get("compact_gbuffer") else None
+    flat.render(camera, _settings(ssao=True, **kw))
+    pos = _positions(flat) if not kw.get("compact_gbuffer") else None
     if pos is None:
         flat.render(camera, _settings())
         pos = _positions(flat)
-        flat.render(camera, _settings(ssao=True, **SSAO_VARIANTS[name]))
+        flat.render(camera, _settings(ssao=True, **kw))
     ao = _ao(flat)
     dist = pos[..., 3]
     inner = (dist > 0) & (dist < 49000.0)
@@ -207,13 +236,17 @@ def test_flat_plane_ao_from_1_m_to_50_km_and_at_the_screen_borders(gl_ok, flat, 
         np.argmin(np.where(inner, ao, 2.0)), ao.shape))
 
 
-@pytest.mark.parametrize("name", [pytest.param("kernel32", marks=pytest.mark.xfail(
-    reason="OPEN: kernel32 is off the linear ramp by up to 0.23 in the 50-65 km band", strict=True)), "horizon"])
-def test_ao_fades_linearly_from_50_to_65_km(gl_ok, flat, name):
+@pytest.mark.parametrize("name, fix", [pytest.param("kernel32", "original", marks=pytest.mark.xfail(
+    reason="the original's kernel AO on the flat plane is not 1 before the fade (sky samples above the "
+           "camera, off-screen samples, texel footprints at grazing angles, as in the flat-plane test), "
+           "so AO * ramp is off the ramp by up to 0.23", strict=True), id="kernel32-original"),
+    pytest.param("kernel32", "guarded", id="kernel32-guarded"), pytest.param("horizon", "original", id="horizon")])
+def test_ao_fades_linearly_from_50_to_65_km(gl_ok, flat, name, fix):
+    kw = _guarded(name) if fix == "guarded" else SSAO_VARIANTS[name]
     camera = _far_camera()
     flat.render(camera, _settings())
     dist = _positions(flat)[..., 3]
-    flat.render(camera, _settings(ssao=True, conf={"ssao_falloff_to_value": 0.0}, **SSAO_VARIANTS[name]))
+    flat.render(camera, _settings(ssao=True, conf={"ssao_falloff_to_value": 0.0}, **kw))
     ao = _ao(flat)
     ramp = np.clip(1.0 - (dist - 50000.0) / 15000.0, 0.0, 1.0)
     terrain = dist > 0
@@ -243,9 +276,7 @@ def test_flat_plane_is_never_shadowed(gl_ok, flat, method, elevation):
     assert shadowed[within].mean() <= TOLERANCES["flat_shadowed_max"], (method, elevation, shadowed[within].mean())
 
 
-@pytest.mark.parametrize("method", [pytest.param("csm", marks=pytest.mark.xfail(
-    reason="OPEN: CSM leaves 1.7 % of a sun-facing flank lit with the sun 3 deg below the horizon", strict=True)),
-    "raymarch"])
+@pytest.mark.parametrize("method", ["csm", "raymarch"])
 def test_sun_below_the_horizon_shadows_everything(gl_ok, relief, method):
     """The ridge's south flank (45 deg) faces a sun 3 deg below the horizon: n.l > 0 there, yet
     no terrain can see the sun.  Every pixel must equal the no-sun render."""

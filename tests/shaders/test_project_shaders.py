@@ -43,26 +43,30 @@ AXES = {  # name: (values, default)
     "SSAO_BLUR_DIRECTION": ((0, 1), 0),
     "CSM_ENABLED": ((0, 1), 0),
     "SHADOW_CASCADES": ((1, 2, 3, 4), 4),
+    "CSM_HORIZON_FIX": ((0, 1), 0),
     "HEIGHT_LINES": ((0, 1, 2), 0),
     "OCTAHEDRAL_ENCODER": ((0, 1), 0),
     "CURTAIN_MODE": ((0, 1, 2, 3), 1),
     "DISTANCE_ENCODING": ((0, 1), 0),
+    "SSAO_SAMPLE_GUARD": ((0, 1), 0),
+    "SSAO_BLUR_SKY": ((0, 1), 0),
 }
 
 PROGRAM_AXES = {
     "tile": ("OVERLAY_MODE", "NORMAL_MODE", "CURTAIN_MODE", "OCTAHEDRAL_ENCODER", "DISTANCE_ENCODING"),
     "shadowmap": ("CURTAIN_MODE",),
     "atmosphere_bg": (),
-    "ssao": ("SSAO_KERNEL_SIZE", "OCTAHEDRAL_ENCODER"),
-    "ssao_blur": ("SSAO_BLUR_DIRECTION",),
+    "ssao": ("SSAO_KERNEL_SIZE", "OCTAHEDRAL_ENCODER", "SSAO_SAMPLE_GUARD"),
+    "ssao_blur": ("SSAO_BLUR_DIRECTION", "SSAO_BLUR_SKY"),
     "compose": ("OVERLAY_MODE", "OVERLAY_POSTSHADING", "SSAO_ENABLED", "CSM_ENABLED",
-                "SHADOW_CASCADES", "HEIGHT_LINES", "OCTAHEDRAL_ENCODER"),
+                "SHADOW_CASCADES", "HEIGHT_LINES", "OCTAHEDRAL_ENCODER", "CSM_HORIZON_FIX"),
 }
 
 # An axis that only matters under another one: sweep it with the condition met as well.
 CONDITIONS = {
     "OVERLAY_POSTSHADING": [{"OVERLAY_MODE": m} for m in (100, 101, 102, 103)],
     "SHADOW_CASCADES": [{"CSM_ENABLED": 1}],
+    "CSM_HORIZON_FIX": [{"CSM_ENABLED": 1}],
 }
 
 COMBINED = {
@@ -73,8 +77,9 @@ COMBINED = {
     ],
     "shadowmap": [],
     "atmosphere_bg": [],
-    "ssao": [{"SSAO_KERNEL_SIZE": 64, "OCTAHEDRAL_ENCODER": 1}],
-    "ssao_blur": [],
+    "ssao": [{"SSAO_KERNEL_SIZE": 64, "OCTAHEDRAL_ENCODER": 1},
+             {"SSAO_KERNEL_SIZE": 8, "OCTAHEDRAL_ENCODER": 1, "SSAO_SAMPLE_GUARD": 1}],
+    "ssao_blur": [{"SSAO_BLUR_DIRECTION": 1, "SSAO_BLUR_SKY": 1}],
     "compose": [
         {"OVERLAY_MODE": 103, "OVERLAY_POSTSHADING": 1, "SSAO_ENABLED": 1, "CSM_ENABLED": 1,
          "SHADOW_CASCADES": 3, "HEIGHT_LINES": 1, "OCTAHEDRAL_ENCODER": 1},
@@ -94,8 +99,8 @@ STAGE_AXES = {
     "shadowmap.vert": {"CURTAIN_MODE"},
     "shadowmap.frag": set(),
     "atmosphere_bg.frag": set(),
-    "ssao.frag": {"SSAO_KERNEL_SIZE", "OCTAHEDRAL_ENCODER"},
-    "ssao_blur.frag": {"SSAO_BLUR_DIRECTION"},
+    "ssao.frag": {"SSAO_KERNEL_SIZE", "OCTAHEDRAL_ENCODER", "SSAO_SAMPLE_GUARD"},
+    "ssao_blur.frag": {"SSAO_BLUR_DIRECTION", "SSAO_BLUR_SKY"},
     "compose.frag": {"OVERLAY_MODE", "SSAO_ENABLED", "CSM_ENABLED", "HEIGHT_LINES",
                      "OCTAHEDRAL_ENCODER"},
 }
@@ -208,7 +213,7 @@ def test_each_stage_tests_only_the_axes_it_needs(preprocessor, stage):
 def test_dependent_axes_are_tested_only_when_they_matter(preprocessor):
     every_axis = {name: default for name, (_, default) in AXES.items()}
     for over, expected in [({"OVERLAY_MODE": 101}, "OVERLAY_POSTSHADING"),
-                           ({"CSM_ENABLED": 1}, "SHADOW_CASCADES")]:
+                           ({"CSM_ENABLED": 1}, "SHADOW_CASCADES"), ({"CSM_ENABLED": 1}, "CSM_HORIZON_FIX")]:
         unit = unit_of(preprocessor, "compose.frag", {**every_axis, **over}, "es300")
         assert expected in unit.tested
     for stage in ("tile.vert", "tile.frag"):  # compose-only overlays leave the tile code alone
@@ -223,7 +228,8 @@ def test_dependent_axes_are_tested_only_when_they_matter(preprocessor):
     ("tile.frag", {"OVERLAY_MODE": 6}), ("compose.frag", {"OVERLAY_MODE": 99}),
     ("tile.vert", {"NORMAL_MODE": 2}), ("tile.vert", {"CURTAIN_MODE": 4}),
     ("ssao.frag", {"SSAO_KERNEL_SIZE": 65}), ("compose.frag", {"CSM_ENABLED": 1, "SHADOW_CASCADES": 5}),
-    ("compose.frag", {"OCTAHEDRAL_ENCODER": 2}), ("ssao_blur.frag", {"SSAO_BLUR_DIRECTION": 2}),
+    ("compose.frag", {"OCTAHEDRAL_ENCODER": 2}), ("compose.frag", {"CSM_ENABLED": 1, "CSM_HORIZON_FIX": 2}), ("ssao_blur.frag", {"SSAO_BLUR_DIRECTION": 2}),
+    ("ssao.frag", {"SSAO_SAMPLE_GUARD": 2}), ("ssao_blur.frag", {"SSAO_BLUR_SKY": 2}),
 ])
 def test_a_value_outside_an_axis_is_an_error(preprocessor, stage, defines):
     unit = unit_of(preprocessor, stage, defines, "es300")
