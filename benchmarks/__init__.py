@@ -7,6 +7,10 @@ error or count that says the compared runs did the same work.
 from __future__ import annotations
 
 import importlib
+import json
+from pathlib import Path
+
+RESULTS_DIR = Path(__file__).resolve().parent / "results"
 
 BENCHMARKS = {
     "preprocess": "benchmarks.preprocess_bench",
@@ -18,6 +22,14 @@ BENCHMARKS = {
     "effects": "benchmarks.effects_bench",
     "scene": "benchmarks.scene_bench",
 }
+
+
+def save_results(name: str, figures: dict) -> Path:
+    """Write a run's figures to benchmarks/results/NAME.json (wherever the command ran from)."""
+    RESULTS_DIR.mkdir(parents=True, exist_ok=True)
+    path = RESULTS_DIR / f"{name}.json"
+    path.write_text(json.dumps(figures, indent=1) + "\n")
+    return path
 
 
 def run_benchmark(name: str, argv: list[str]) -> int:

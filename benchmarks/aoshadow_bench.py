@@ -27,9 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import save_results
+
 ROOT = Path(__file__).resolve().parent.parent
 AUSTRIA_DEM = ROOT.parent / "shared" / "data" / "austria_dem_wgs84.tif"
-RESULTS = Path(__file__).resolve().parent / "results" / "aoshadow.json"
 SIZE = (640, 360)
 SUN_AZIMUTH, SUN_ELEVATION = 135.0, 12.0
 HF_HALF_EXTENT = 60000.0
@@ -181,8 +182,7 @@ def main(argv: list[str] | None = None) -> int:
         pipeline.release()
         ctx.release()
     results["seconds"] = time.perf_counter() - started
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(results, indent=1))
+    save_results("aoshadow", results)
     if args.json:
         print(json.dumps(results, indent=1))
     else:

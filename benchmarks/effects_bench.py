@@ -34,10 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import save_results
 from benchmarks.aoshadow_bench import AUSTRIA_DEM, HF_HALF_EXTENT, _median_frames, _read_ao
 
 HERE = Path(__file__).resolve().parent
-RESULTS = HERE / "results" / "effects.json"
 CACHE = HERE / "results" / "cache"
 PLOT, PLOT_COPY = HERE / "results" / "effects.png", HERE / "effects.png"
 PRESETS = ("grossglockner", "karwendel")
@@ -332,8 +332,7 @@ def main(argv: list[str] | None = None) -> int:
     plot(results["views"], results["summary"], PLOT)
     shutil.copyfile(PLOT, PLOT_COPY)
     results["seconds"] = time.perf_counter() - started
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(results, indent=1))
+    save_results("effects", results)
     if args.json:
         print(json.dumps(results))
     else:

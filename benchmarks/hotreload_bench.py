@@ -33,6 +33,8 @@ import sys
 import tempfile
 import time
 
+from benchmarks import save_results
+
 PROGRAMS = 'targets = ["gl330"]\n\n[programs.probe]\nvertex = "probe.vert"\nfragment = "probe.frag"\n'
 VERT = ("void main() {\n    vec2 p = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));\n"
         "    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);\n}\n")
@@ -342,9 +344,7 @@ def main(argv) -> int:
                              and lp["torn"] == 0 and lp["in_order"])}
     if not args.skip_throughput:
         out["throughput"] = throughput(args.seconds, args.clients)
-    os.makedirs(os.path.join(REPO, "benchmarks", "results"), exist_ok=True)
-    with open(os.path.join(REPO, "benchmarks", "results", "hotreload.json"), "w") as fh:
-        json.dump(out, fh, indent=1)
+    save_results("hotreload", out)
     if args.json:
         print(json.dumps(out))
     else:

@@ -18,6 +18,7 @@ import sys
 import tempfile
 import time
 
+from benchmarks import save_results
 from benchmarks.corpus import corpus_lines, write_corpus
 
 DEFINES = {"FEATURE_A": "1", "QUALITY": "2"}
@@ -132,9 +133,7 @@ def main(argv) -> int:
     parser.add_argument("--repeats", type=int, default=30)
     args = parser.parse_args(argv)
     res = measure(args.repeats)
-    os.makedirs("benchmarks/results", exist_ok=True)
-    with open("benchmarks/results/preprocess.json", "w") as fh:
-        json.dump(res, fh, indent=1)
+    save_results("preprocess", res)
     print(json.dumps(res) if args.json else render_table(res))
     return 0
 

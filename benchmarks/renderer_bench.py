@@ -31,10 +31,11 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import save_results
+
 ROOT = Path(__file__).resolve().parent.parent
 AUSTRIA_DEM = ROOT.parent / "shared" / "data" / "austria_dem_wgs84.tif"
 UBER_DIR = Path(__file__).resolve().parent / "uber"
-RESULTS = Path(__file__).resolve().parent / "results" / "renderer.json"
 SIZES = ((640, 360), (1280, 720))
 QUALITIES = (0.25, 0.5, 1.0, 2.0)
 STAGES = ("atmosphere", "geometry", "compose")
@@ -210,8 +211,7 @@ def main(argv: list[str] | None = None) -> int:
             run.update(bench_scene(ctx, source, camera, args.reps))
             results["runs"].append(run)
     results["seconds"] = time.perf_counter() - started
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(results, indent=1))
+    save_results("renderer", results)
     if args.json:
         print(json.dumps(results, indent=1))
     else:

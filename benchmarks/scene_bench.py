@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import sys
 import time
 
 import numpy as np
 
+from benchmarks import save_results
 from benchmarks.sun_bench import direction_error_deg, pvlib_reference, random_cases
 
 ALGORITHMS = ("suncalc", "spa")
@@ -128,9 +128,7 @@ def main(argv=None) -> int:
         print("shaderkit bench scene: pvlib is needed for the reference (pip install pvlib)", file=sys.stderr)
         return 2
     res = {"sun": measure_sun(args.instants, args.repeats), "height_lines": measure_height_lines(args.frames)}
-    os.makedirs("benchmarks/results", exist_ok=True)
-    with open("benchmarks/results/scene.json", "w") as fh:
-        json.dump(res, fh, indent=1)
+    save_results("scene", res)
     print(json.dumps(res) if args.json else render_table(res))
     return 0
 

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 
 import numpy as np
+
+from benchmarks import save_results
 
 T_2000 = 946684800.0   # 2000-01-01T00:00Z
 T_2051 = 2556144000.0  # 2051-01-01T00:00Z
@@ -113,9 +114,7 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
     res = measure(args.instants, args.repeats, args.seed)
-    os.makedirs("benchmarks/results", exist_ok=True)
-    with open("benchmarks/results/sun.json", "w") as fh:
-        json.dump(res, fh, indent=1)
+    save_results("sun", res)
     print(json.dumps(res) if args.json else render_table(res))
     return 0
 

@@ -16,6 +16,7 @@ import sys
 import tempfile
 import time
 
+from benchmarks import save_results
 from benchmarks.corpus import write_corpus
 
 GENERATED_MANIFEST = """\
@@ -175,9 +176,7 @@ def _report(out: dict, args) -> int:
     g = out["generated_1000"]
     out["targets"] = {"resolve_1000<=0.5s": g["resolve_and_hash_s"] <= 0.5,
                       "leaf_edit_one_variant<=5ms": g["leaf_edit_one_variant"]["rebuild_s"] <= 0.005}
-    os.makedirs("benchmarks/results", exist_ok=True)
-    with open("benchmarks/results/variants.json", "w") as fh:
-        json.dump(out, fh, indent=1)
+    save_results("variants", out)
     if args.json:
         print(json.dumps(out))
         return 0

@@ -96,15 +96,6 @@ class OriginMap:
             inst = parent
         return tuple(chain)
 
-    def output_lines_of(self, path: str, line: int) -> list[int]:
-        """Every output line that shows ``path:line`` (a file may be included more than once)."""
-        hits = []
-        for run in self.runs:
-            if run.injected is None and run.instance >= 0 and self.instances[run.instance].path == path:
-                if run.src_start <= line < run.src_start + run.count:
-                    hits.append(run.out_start + line - run.src_start)
-        return hits
-
     # -- serialisation ----------------------------------------------------------------
     def to_json_obj(self) -> dict:
         paths = sorted({i.path for i in self.instances})

@@ -118,3 +118,20 @@ def default_camera(size=SMALL):
     from renderer.presets import DEFAULT_PRESET, preset_camera
 
     return preset_camera(DEFAULT_PRESET, size)
+
+
+def analytic_dem(f, lat0: float, lon0: float, half_lon: float, half_lat: float, cell_deg: float, name: str):
+    """DEM over lon0 +- half_lon, lat0 +- half_lat of h = f(x, y), x, y local metres from (lat0, lon0)."""
+    import math
+
+    from renderer.dem import dem_from_arrays
+    from renderer.geo import EARTH_RADIUS
+
+    cols, rows = int(round(2 * half_lon / cell_deg)), int(round(2 * half_lat / cell_deg))
+    lon = lon0 - half_lon + cell_deg * (np.arange(cols) + 0.5)
+    lat = lat0 + half_lat - cell_deg * (np.arange(rows) + 0.5)  # row 0 = north
+    x = np.radians(lon - lon0)[None, :] * EARTH_RADIUS * math.cos(math.radians(lat0))
+    y = np.radians(lat - lat0)[:, None] * EARTH_RADIUS
+    heights = np.broadcast_to(f(x, y), (rows, cols)).astype(np.float32)
+    return dem_from_arrays({"elevation": heights, "xmin": lon0 - half_lon, "xmax": lon0 + half_lon,
+                            "ymin": lat0 - half_lat, "ymax": lat0 + half_lat}, name=name, crs="EPSG:4326")

@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from .pipeline_support import gl_ok, shared_cache  # noqa: F401
+from .pipeline_support import analytic_dem, gl_ok, shared_cache  # noqa: F401
 
 LAT0, LON0 = 47.0, 11.0
 SIZE = (192, 108)
@@ -66,18 +66,7 @@ TOLERANCES = {
 
 # -- analytic scenes as tile sources --------------------------------------------------------
 def _dem(f, half_lon: float, half_lat: float, cell_deg: float, name: str):
-    """DEM over LON0 +- half_lon, LAT0 +- half_lat of h = f(x, y), x, y local metres from (LAT0, LON0)."""
-    from renderer.dem import dem_from_arrays
-    from renderer.geo import EARTH_RADIUS
-
-    cols, rows = int(round(2 * half_lon / cell_deg)), int(round(2 * half_lat / cell_deg))
-    lon = LON0 - half_lon + cell_deg * (np.arange(cols) + 0.5)
-    lat = LAT0 + half_lat - cell_deg * (np.arange(rows) + 0.5)  # row 0 = north
-    x = np.radians(lon - LON0)[None, :] * EARTH_RADIUS * math.cos(math.radians(LAT0))
-    y = np.radians(lat - LAT0)[:, None] * EARTH_RADIUS
-    heights = np.broadcast_to(f(x, y), (rows, cols)).astype(np.float32)
-    return dem_from_arrays({"elevation": heights, "xmin": LON0 - half_lon, "xmax": LON0 + half_lon,
-                            "ymin": LAT0 - half_lat, "ymax": LAT0 + half_lat}, name=name, crs="EPSG:4326")
+    return analytic_dem(f, LAT0, LON0, half_lon, half_lat, cell_deg, name)
 
 
 def _ridge_and_canyon(x, y):
