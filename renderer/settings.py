@@ -23,6 +23,20 @@ SSAO_KERNELS = (8, 16, 32, 64)
 SSAO_METHODS = {"kernel": 0, "horizon": 1}
 SHADOW_RAY_STEPS = (32, 64, 128)
 HEIGHT_LINE_MODES = {"off": 0, "original": 1, "true": 2}
+# named effect setups (``render --ssao NAME`` / ``--shadows NAME``): the original, its bugs fixed,
+# and the measured best alternative (benchmarks/RESULTS.md, bench effects)
+SSAO_SETUPS = {
+    "original": {},
+    "fixed": {"ssao_blur_fix": True, "ssao_sample_guard": True, "ssao_blur_sky": True},
+    "horizon": {"ssao_method": "horizon", "ssao_kernel": 16, "ssao_half_res": True, "ssao_blur_fix": True,
+                "ssao_blur_sky": True},
+}
+SHADOW_SETUPS = {
+    "original": {"csm": True},
+    "fixed": {"csm": True, "csm_far_fix": True, "csm_horizon_fix": True, "csm_bias_fix": True,
+              "csm_skip_empty": True},
+    "raymarch": {"raymarch_shadows": True, "heightmap_size": 1024},
+}
 
 
 def parse_overlay(text) -> int:
@@ -60,6 +74,7 @@ class RenderSettings:
     shadow_map_size: int = 4096
     csm_far_fix: bool = False          # the original shadows everything beyond 100 km
     csm_horizon_fix: bool = False      # True: sun below the horizon shadows all (the original lets the map decide)
+    csm_bias_fix: bool = False         # True: receiver-plane bias per PCF tap (the original: acne at a low sun)
     csm_skip_empty: bool = False       # draw only cascades that hold visible tiles
     raymarch_shadows: bool = False     # ray march the height tiles in compose (replaces csm)
     shadow_ray_steps: int = 64
@@ -130,7 +145,8 @@ class RenderSettings:
             "SSAO_BLUR_FIX": int(self.ssao_blur_fix), "SSAO_METHOD": SSAO_METHODS[self.ssao_method],
             "SSAO_SAMPLE_FALLOFF": int(self.ssao_sample_falloff), "SSAO_RESOLUTION": 2 if self.ssao_half_res else 1,
             "CSM_FAR_FIX": int(self.csm_far_fix),
-            "CSM_HORIZON_FIX": int(self.csm_horizon_fix), "SHADOW_RAYMARCH": int(self.raymarch_shadows),
+            "CSM_HORIZON_FIX": int(self.csm_horizon_fix), "CSM_BIAS_FIX": int(self.csm_bias_fix),
+            "SHADOW_RAYMARCH": int(self.raymarch_shadows),
             "SHADOW_RAY_STEPS": self.shadow_ray_steps, "POSITION_FROM_DEPTH": int(self.compact_gbuffer),
             "SSAO_SAMPLE_GUARD": int(self.ssao_sample_guard), "SSAO_BLUR_SKY": int(self.ssao_blur_sky),
         }

@@ -27,6 +27,7 @@
 //   SHADOW_CASCADES      int  default 4  1..4; read only with CSM_ENABLED 1 (csm.glsl)
 //   CSM_FAR_FIX          int  default 0  read only with CSM_ENABLED 1 (csm.glsl)
 //   CSM_HORIZON_FIX      int  default 0  read only with CSM_ENABLED 1 (csm.glsl)
+//   CSM_BIAS_FIX         int  default 0  read only with CSM_ENABLED 1 (csm.glsl)
 //   SHADOW_RAYMARCH      int  default 0  0, 1; 1 replaces the cascades (CSM_ENABLED ignored)
 //   SHADOW_RAY_STEPS     int  default 64 read only with SHADOW_RAYMARCH 1
 //   POSITION_FROM_DEPTH  int  default 0  see gbuffer_position.glsl

@@ -6,13 +6,23 @@
 // 3 x 3 PCF. The term fades to 1 (shadowed) from the middle of the last cascade to its far
 // plane, so as coded everything beyond the last plane (100 km) counts as shadowed: the
 // original's bug, kept on purpose. There the cascade index is -1 (the 103 overlay hashes that).
-// CSM_FAR_FIX 1: beyond the last plane the term is 0 (lit); nothing nearer changes.
+// CSM_FAR_FIX 1: the fade goes to 0 (lit) instead, and beyond the last plane the term is 0;
+// nothing nearer than the fade's start (55 km view depth with 4 cascades) changes. The fade is
+// where the bug shows first: at 88 km a lit slope read 0.73 (tests/renderer/test_effects_shadows.py).
 // CSM_HORIZON_FIX 1: with the sun on or below the horizon (sun_light_dir.z >= 0) the term is 1
 // everywhere. The map cannot get this right: on a heightfield the ray to such a sun runs under the
 // terrain, so the occluder is the terrain's underside, often the receiver's own surface within the
 // bias (the plain, a flank's foot), or tiles outside the frame's set (behind the camera): 1.7 % of
 // a sun-facing flank stayed lit at -3 deg. Exact for the renderer's flat world (as the ground truth
 // and heightfield_shadow.glsl); nothing changes with the sun above the horizon.
+// CSM_BIAS_FIX 1 (not the original): the PCF taps compare the map with the receiver's own plane
+// (its G-buffer normal, mapped to light space) evaluated at each tap's texel centre, instead of
+// one receiver depth for all nine taps, plus a constant bias of one light-space texel's slope
+// error; surfaces facing away from the sun (n.l <= 0) are shadowed (their local slope towards
+// the sun exceeds its elevation: the ground truth agrees). Why: on a plane lit at elevation e the
+// map depth changes by one texel / tan(e) per texel (57 at 1 deg), so the original's taps 1-1.4
+// texels away read the plane itself as an occluder: 46 % (5 deg) to 92 % (1 deg) of a flat plane
+// reads shadowed (tests/renderer/test_effects_shadows.py).
 // Shadow maps: one sampler2D per cascade (compare mode off, depth in .r; the original avoided
 // texture arrays for WebGL), GL depth range [-1, 1] -> [0, 1].
 // csm_debug_thumbnails: overlay_shadowmaps_enabled draws the maps in the left column.
@@ -22,6 +32,7 @@
 //   SHADOW_CASCADES  int  default 4  1..4 (the UBO holds 4 matrices and 5 planes)
 //   CSM_FAR_FIX      int  default 0  0 the original (shadowed beyond the last plane), 1 lit there
 //   CSM_HORIZON_FIX  int  default 0  0 the original (the map decides), 1 sun below the horizon: shadowed
+//   CSM_BIAS_FIX     int  default 0  0 the original's bias, 1 receiver-plane bias per tap
 // Includes: ubo/camera_config.glsl, ubo/shared_config.glsl, ubo/shadow_config.glsl
 #pragma once
 
@@ -46,6 +57,12 @@
 #endif
 #if CSM_HORIZON_FIX != 0 && CSM_HORIZON_FIX != 1
 #error CSM_HORIZON_FIX must be 0 or 1
+#endif
+#ifndef CSM_BIAS_FIX
+#define CSM_BIAS_FIX 0
+#endif
+#if CSM_BIAS_FIX != 0 && CSM_BIAS_FIX != 1
+#error CSM_BIAS_FIX must be 0 or 1
 #endif
 
 uniform highp sampler2D shadow_map_0;
@@ -98,9 +115,35 @@ highp float csm_shadow_term(highp vec3 pos_cws, highp vec3 normal, out int layer
     if (layer < 0) return 1.0;
 #endif
 
-    highp vec4 pos_ls = shadow.light_space_view_proj_matrix[layer] * vec4(pos_cws, 1.0);
+    highp mat4 light = shadow.light_space_view_proj_matrix[layer];
+    highp vec4 pos_ls = light * vec4(pos_cws, 1.0);
     highp vec3 pos_ls_ndc = pos_ls.xyz / pos_ls.w * 0.5 + 0.5;
-
+    highp vec2 texel = 1.0 / shadow.shadowmap_size;
+    highp float term = 0.0;
+#if CSM_BIAS_FIX == 1
+    highp float n_dot_l = dot(normal, -conf.sun_light_dir.xyz);
+    if (n_dot_l <= 0.0) return 1.0;  // faces away from the sun
+    // the receiver plane in light space (an affine, orthographic map: tangents map by mat3)
+    highp vec3 t1 = normalize(cross(normal, abs(normal.z) < 0.9 ? vec3(0.0, 0.0, 1.0) : vec3(1.0, 0.0, 0.0)));
+    highp vec3 t2 = cross(normal, t1);
+    highp vec3 plane_ls = cross(mat3(light) * t1, mat3(light) * t2);  // NDC scale 0.5 is uniform
+    highp vec2 depth_slope = -plane_ls.xy / plane_ls.z;               // d depth / d uv
+    // what the plane cannot know: the mesh bends away from it within the taps (at a kink the
+    // interpolated normal lies between the faces': up to ~1 texel of a 45 deg slope's rise, the
+    // light box's depth per uv at slope 1 being s_z / s_xy), and half a texel of its own slope
+    highp float s_xy = length(vec3(light[0][0], light[1][0], light[2][0]));
+    highp float s_z = length(vec3(light[0][2], light[1][2], light[2][2]));
+    highp float bias = (0.5 * length(depth_slope) + s_z / s_xy) * max(texel.x, texel.y) + 1e-6;
+    highp vec2 size = shadow.shadowmap_size;
+    for (int x = -1; x <= 1; ++x) {
+        for (int y = -1; y <= 1; ++y) {
+            highp vec2 uv = pos_ls_ndc.xy + vec2(float(x), float(y)) * texel;
+            highp vec2 centre = (clamp(floor(uv * size), vec2(0.0), size - 1.0) + 0.5) / size;
+            highp float receiver = pos_ls_ndc.z + dot(depth_slope, centre - pos_ls_ndc.xy);
+            term += (receiver - bias) > csm_sample(layer, centre) ? 1.0 : 0.0;
+        }
+    }
+#else
     highp float bias = max(0.05 * (1.0 - dot(normal, -conf.sun_light_dir.xyz)), 0.005);
     highp float dist = length(pos_cws);
     highp float k = layer == 0 ? 50.0 : layer == 1 ? 50.0 : layer == 2 ? 25.0 : 15.0;
@@ -108,16 +151,19 @@ highp float csm_shadow_term(highp vec3 pos_cws, highp vec3 normal, out int layer
     if (dist < 500.0) bias_modifier /= 10.0;
     bias *= 1.0 / (shadow.cascade_planes[layer + 1] * bias_modifier);
 
-    highp float term = 0.0;
-    highp vec2 texel = 1.0 / shadow.shadowmap_size;
     for (int x = -1; x <= 1; ++x) {
         for (int y = -1; y <= 1; ++y) {
             highp float map_depth = csm_sample(layer, pos_ls_ndc.xy + vec2(float(x), float(y)) * texel);
             term += (pos_ls_ndc.z - bias) > map_depth ? 1.0 : 0.0;
         }
     }
+#endif
     term /= 9.0;
+#if CSM_FAR_FIX == 1
+    return mix(term, 0.0, 1.0 - alpha);
+#else
     return mix(term, 1.0, 1.0 - alpha);
+#endif
 }
 
 // overlay_shadowmaps_enabled: the cascades' depth maps stacked in the left column

@@ -7,7 +7,8 @@ lit and the unlit render.  Scenes are DEM rasters made from functions (renderer.
 
 - a plateau 200 m high with a flat top and 45 deg flanks, sun from the south at elevation e: the
   shadow on the plain north of it ends H / tan(e) north of the top's north edge;
-- a flat plane is never shadowed with the sun at 1, 3, 5 deg (acne);
+- a flat plane (and a sun-facing wall 50 km away, in the same frame) is never shadowed with the
+  sun at 1, 3, 5 deg (acne: CSM_BIAS_FIX; 0 keeps the original's, a strict xfail);
 - the plateau's crest seen against the sky, sun behind the camera: lit;
 - sun at the zenith: no shadow anywhere;
 - sun 3 deg below the horizon: everything shadowed (CSM_HORIZON_FIX; 0 keeps the original bug).
@@ -26,8 +27,9 @@ from .pipeline_support import analytic_dem, gl_ok, shared_cache  # noqa: F401
 
 LAT0, LON0 = 47.0, 11.0
 SIZE = (192, 108)
-SHADOWS = {"csm": {"csm": True, "csm_far_fix": True, "csm_horizon_fix": True, "shadow_map_size": 2048},
+SHADOWS = {"csm": {"csm": True, "csm_far_fix": True, "csm_horizon_fix": True, "csm_bias_fix": True, "shadow_map_size": 2048},
            "raymarch": {"raymarch_shadows": True, "heightmap_size": 1024}}
+ORIGINAL_BIAS = {"csm-original-bias": {**SHADOWS["csm"], "csm_bias_fix": False}}
 PLATEAU_H, PLATEAU_HALF = 200.0, 200.0  # height, half-width of the flat top (north edge at y = 200 m)
 TOLERANCES = {
     "flat_shadowed_max": 0.001,  # fraction of flat-plane pixels shadowed (acne), the issue's bound
@@ -58,9 +60,16 @@ def _pipeline(gl_context, cache, dem):
     return Pipeline(gl_context, DemTileSource(dem), cache=cache)
 
 
+def _plain_and_far_wall(x, y):
+    """A plane at 500 m; 50 km north of the low camera (at y = -100 km) a south-facing wall rises
+    5 km over 10 km (26.6 deg): near a flat-world horizon every row holds ~50-250 m of the plane,
+    the wall puts a dozen rows at 50-60 km into the same frame as the plane 1 m away."""
+    return 500.0 + 5000.0 * np.clip((y + 50000.0) / 10000.0, 0.0, 1.0) + 0.0 * x
+
+
 @pytest.fixture(scope="module")
 def flat(gl_context, shared_cache):  # noqa: F811
-    p = _pipeline(gl_context, shared_cache, _dem(lambda x, y: np.full_like(x * y, 500.0), 1.7, 1.2, 0.02, "flat"))
+    p = _pipeline(gl_context, shared_cache, _dem(_plain_and_far_wall, 1.7, 1.2, 0.01, "plain and far wall"))
     yield p
     p.release()
 
@@ -165,19 +174,23 @@ def test_plateau_shadow_ends_height_over_tan_elevation_north_of_its_edge(gl_ok, 
 
 
 # -- (b) acne on a flat plane at low sun -----------------------------------------------------------
-@pytest.mark.parametrize("method", [pytest.param("csm", marks=pytest.mark.xfail(
-    reason="OPEN: CSM acne at a low sun, 46 % (5 deg) to 92 % (1 deg) of the plane reads shadowed (PCF term "
-           "up to 6/9): the 3 x 3 PCF compares one receiver depth with texels 1-1.4 texels away, and on a "
-           "plane tilted towards the light the map depth changes by texel / tan(e) per texel (57 texels "
-           "at 1 deg), far beyond the distance-scaled bias; needs a receiver-plane / normal-offset bias",
-    strict=True)), "raymarch"])
+@pytest.mark.parametrize("method", [pytest.param("csm-original-bias", marks=pytest.mark.xfail(
+    reason="the original's bias (CSM_BIAS_FIX 0): 46 % (5 deg) to 92 % (1 deg) of the plane reads shadowed "
+           "(PCF term up to 6/9): the 3 x 3 PCF compares one receiver depth with texels 1-1.4 texels away, "
+           "and on a plane tilted towards the light the map depth changes by texel / tan(e) per texel (57 "
+           "texels at 1 deg), far beyond the distance-scaled bias", strict=True)), "csm", "raymarch"])
 @pytest.mark.parametrize("elevation", [1.0, 3.0, 5.0])
 def test_flat_plane_is_not_shadowed_at_a_low_sun(gl_ok, flat, method, elevation):
-    """0.7 m above the plane, pitched 15 deg down: 1 m to 100+ km in one frame."""
+    """0.7 m above the plane, pitched 15 deg down, the sun from the south-east: nothing in view can
+    be shadowed (the wall's shadow falls north of it), from the plane 1 m away to the sun-facing
+    wall 50-60 km away, in one frame."""
     camera = _camera((0.0, -100000.0, 500.7), (0.0, -99000.0, 500.7 - 1000.0 * math.tan(math.radians(15.0))))
-    term, terrain, pos = _term(flat, camera, _settings(elevation, 135.0, **SHADOWS[method]))
+    term, terrain, pos = _term(flat, camera, _settings(elevation, 135.0, **{**SHADOWS, **ORIGINAL_BIAS}[method]))
     within = terrain & (pos[..., 3] < 100000.0)
     assert within.sum() > 5000
+    x, y, alt = _local(pos[..., :3] + np.asarray(camera.position, dtype=np.float64))
+    metres = np.sqrt(x ** 2 + (y + 100000.0) ** 2 + (alt - 500.7) ** 2)[within]  # world units are Mercator
+    assert metres.min() < 1.5 and ((metres > 50000.0) & (metres < 60000.0)).sum() > 500  # 1 m, 50 km: one frame
     fraction = float((term[within] > 0.5).mean())
     print(f"{method} e={elevation}: shadowed fraction {fraction:.5f}, max term {term[within].max():.3f}")
     assert fraction <= TOLERANCES["flat_shadowed_max"], (method, elevation, fraction)

@@ -64,7 +64,9 @@ def test_cascade_skipping_draws_fewer_cascades_top_down(gl_ok, embedded_pipeline
     assert np.array_equal(full.image, skip.image)  # the skipped cascades were never looked up
 
 
-def test_far_fix_changes_only_pixels_beyond_100_km(gl_ok, embedded_pipeline):
+def test_far_fix_changes_only_pixels_beyond_the_last_cascades_fade_start(gl_ok, embedded_pipeline):
+    """The original fades the term to shadowed from the last cascade's middle (55 km view depth)
+    to its far plane (100 km) and shadows all beyond; the fix fades to lit and lights beyond."""
     from renderer.camera import Camera
 
     target = np.asarray(default_camera().target, dtype=np.float64)
@@ -76,10 +78,14 @@ def test_far_fix_changes_only_pixels_beyond_100_km(gl_ok, embedded_pipeline):
     fixed = embedded_pipeline.render(camera, base.replace(csm_far_fix=True))
     depth = -(pos[..., :3].astype(np.float64) @ camera.view_rotation()[:3, :3].T)[..., 2]
     changed = (original.image != fixed.image).any(axis=-1)
-    far = (pos[..., 3] > 0) & (depth > 100000.0)
-    assert far.any() and ((pos[..., 3] > 0) & ~far).any()
-    assert changed.any()
-    assert not (changed & (depth < 99900.0)).any()
+    from renderer.shadows import CASCADE_PLANES
+
+    fade_start = (CASCADE_PLANES[3] + CASCADE_PLANES[4]) / 2.0
+    terrain = pos[..., 3] > 0
+    far = terrain & (depth > CASCADE_PLANES[4])
+    assert far.any() and (terrain & (depth < fade_start)).any()
+    assert changed[far].mean() > 0.5  # shadowed -> lit (the rest had no sun-facing light to lose)
+    assert not (changed & (depth < fade_start - 100.0)).any()
 
 
 def test_compact_gbuffer_reconstructs_the_rgba32f_positions(gl_ok, embedded_pipeline):

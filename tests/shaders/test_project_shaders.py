@@ -44,6 +44,7 @@ AXES = {  # name: (values, default)
     "CSM_ENABLED": ((0, 1), 0),
     "SHADOW_CASCADES": ((1, 2, 3, 4), 4),
     "CSM_HORIZON_FIX": ((0, 1), 0),
+    "CSM_BIAS_FIX": ((0, 1), 0),
     "HEIGHT_LINES": ((0, 1, 2), 0),
     "OCTAHEDRAL_ENCODER": ((0, 1), 0),
     "CURTAIN_MODE": ((0, 1, 2, 3), 1),
@@ -59,7 +60,7 @@ PROGRAM_AXES = {
     "ssao": ("SSAO_KERNEL_SIZE", "OCTAHEDRAL_ENCODER", "SSAO_SAMPLE_GUARD"),
     "ssao_blur": ("SSAO_BLUR_DIRECTION", "SSAO_BLUR_SKY"),
     "compose": ("OVERLAY_MODE", "OVERLAY_POSTSHADING", "SSAO_ENABLED", "CSM_ENABLED",
-                "SHADOW_CASCADES", "HEIGHT_LINES", "OCTAHEDRAL_ENCODER", "CSM_HORIZON_FIX"),
+                "SHADOW_CASCADES", "HEIGHT_LINES", "OCTAHEDRAL_ENCODER", "CSM_HORIZON_FIX", "CSM_BIAS_FIX"),
 }
 
 # An axis that only matters under another one: sweep it with the condition met as well.
@@ -67,6 +68,7 @@ CONDITIONS = {
     "OVERLAY_POSTSHADING": [{"OVERLAY_MODE": m} for m in (100, 101, 102, 103)],
     "SHADOW_CASCADES": [{"CSM_ENABLED": 1}],
     "CSM_HORIZON_FIX": [{"CSM_ENABLED": 1}],
+    "CSM_BIAS_FIX": [{"CSM_ENABLED": 1}],
 }
 
 COMBINED = {
@@ -213,7 +215,8 @@ def test_each_stage_tests_only_the_axes_it_needs(preprocessor, stage):
 def test_dependent_axes_are_tested_only_when_they_matter(preprocessor):
     every_axis = {name: default for name, (_, default) in AXES.items()}
     for over, expected in [({"OVERLAY_MODE": 101}, "OVERLAY_POSTSHADING"),
-                           ({"CSM_ENABLED": 1}, "SHADOW_CASCADES"), ({"CSM_ENABLED": 1}, "CSM_HORIZON_FIX")]:
+                           ({"CSM_ENABLED": 1}, "SHADOW_CASCADES"), ({"CSM_ENABLED": 1}, "CSM_HORIZON_FIX"),
+                           ({"CSM_ENABLED": 1}, "CSM_BIAS_FIX")]:
         unit = unit_of(preprocessor, "compose.frag", {**every_axis, **over}, "es300")
         assert expected in unit.tested
     for stage in ("tile.vert", "tile.frag"):  # compose-only overlays leave the tile code alone
@@ -228,7 +231,8 @@ def test_dependent_axes_are_tested_only_when_they_matter(preprocessor):
     ("tile.frag", {"OVERLAY_MODE": 6}), ("compose.frag", {"OVERLAY_MODE": 99}),
     ("tile.vert", {"NORMAL_MODE": 2}), ("tile.vert", {"CURTAIN_MODE": 4}),
     ("ssao.frag", {"SSAO_KERNEL_SIZE": 65}), ("compose.frag", {"CSM_ENABLED": 1, "SHADOW_CASCADES": 5}),
-    ("compose.frag", {"OCTAHEDRAL_ENCODER": 2}), ("compose.frag", {"CSM_ENABLED": 1, "CSM_HORIZON_FIX": 2}), ("ssao_blur.frag", {"SSAO_BLUR_DIRECTION": 2}),
+    ("compose.frag", {"OCTAHEDRAL_ENCODER": 2}), ("compose.frag", {"CSM_ENABLED": 1, "CSM_HORIZON_FIX": 2}),
+    ("compose.frag", {"CSM_ENABLED": 1, "CSM_BIAS_FIX": 2}), ("ssao_blur.frag", {"SSAO_BLUR_DIRECTION": 2}),
     ("ssao.frag", {"SSAO_SAMPLE_GUARD": 2}), ("ssao_blur.frag", {"SSAO_BLUR_SKY": 2}),
 ])
 def test_a_value_outside_an_axis_is_an_error(preprocessor, stage, defines):
