@@ -15,7 +15,8 @@ import time
 from shaderkit.errors import ShaderkitError, UsageError
 
 from .presets import DEFAULT_PRESET, preset, preset_camera, preset_names
-from .settings import CURTAIN_MODES, HEIGHT_LINE_MODES, OVERLAY_NAMES, OVERLAYS, RenderSettings, parse_overlay
+from .settings import (CURTAIN_MODES, HEIGHT_LINE_MODES, OVERLAY_NAMES, OVERLAYS, SHADOW_SETUPS, SSAO_SETUPS,
+                       RenderSettings, parse_overlay)
 
 MAX_SIDE = 8192
 DEFAULT_SIZE = (1280, 720)
@@ -57,8 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "overrides the other scene options (renderer/render_url.py)")
     parser.add_argument("--normals", choices=("vertex", "fragment"), default="vertex")
     parser.add_argument("--curtains", choices=tuple(CURTAIN_MODES), default="normal")
-    parser.add_argument("--ssao", action="store_true", help="screen-space ambient occlusion")
-    parser.add_argument("--shadows", action="store_true", help="cascaded shadow maps")
+    parser.add_argument("--ssao", nargs="?", const="original", default=None, choices=tuple(SSAO_SETUPS),
+                        help="screen-space ambient occlusion: original (as bare --ssao), fixed (its bugs "
+                             "fixed) or horizon (horizon slices, half resolution: the measured best)")
+    parser.add_argument("--shadows", nargs="?", const="original", default=None, choices=tuple(SHADOW_SETUPS),
+                        help="cast shadows: original cascaded shadow maps (as bare --shadows), fixed (far, "
+                             "horizon and bias fixes, empty cascades skipped) or raymarch (the height tiles)")
     parser.add_argument("--shadow-map-size", type=int, default=2048, metavar="N",
                         help="texels per cascade side (the original: 4096)")
     parser.add_argument("--height-lines", nargs="?", const="original", default="off",
@@ -120,11 +125,13 @@ def _sun(args, preset_name: str, camera):
 
 
 def settings_from_args(args) -> RenderSettings:
+    effects = {**(SSAO_SETUPS[args.ssao] if args.ssao else {}), **(SHADOW_SETUPS[args.shadows] if args.shadows else {})}
     return RenderSettings(
         normal_mode=0 if args.normals == "fragment" else 1, curtain_mode=CURTAIN_MODES[args.curtains],
-        ssao=args.ssao, csm=args.shadows, shadow_map_size=args.shadow_map_size,
+        ssao=bool(args.ssao), shadow_map_size=args.shadow_map_size,
         height_lines=HEIGHT_LINE_MODES[args.height_lines], phong=not args.flat, quality=args.quality,
-        height_lines_interval=args.height_line_interval, height_lines_major_every=args.height_line_major)
+        height_lines_interval=args.height_line_interval, height_lines_major_every=args.height_line_major,
+        **effects)
 
 
 def build_scene(args, with_overlay: bool = True):

@@ -102,3 +102,36 @@ def test_render_overlay_all_writes_one_contact_sheet(tmp_path):
     assert sheet.shape == (2 * 54, 5 * 96, 3)
     assert proc.stderr.count("render: overlay ") == len(OVERLAYS)
     assert "sun at 2023-11-20T09:00:00-05:00" in proc.stderr, "local time of the preset's region"
+
+
+@pytest.mark.parametrize("argv, expected", [
+    ([], {"ssao": False, "csm": False, "raymarch_shadows": False}),
+    (["--ssao", "--shadows"], {"ssao": True, "csm": True, "csm_bias_fix": False, "ssao_sample_guard": False}),
+    (["--ssao", "fixed", "--shadows", "fixed"], {"ssao": True, "ssao_sample_guard": True, "ssao_blur_sky": True,
+                                                "csm": True, "csm_far_fix": True, "csm_bias_fix": True}),
+    (["--ssao", "horizon", "--shadows", "raymarch"], {"ssao_method": "horizon", "ssao_half_res": True,
+                                                      "csm": False, "raymarch_shadows": True}),
+])
+def test_effect_setups_by_name(argv, expected):
+    import argparse
+
+    from renderer.render import add_arguments, settings_from_args
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    settings = settings_from_args(parser.parse_args(argv))
+    assert {k: getattr(settings, k) for k in expected} == expected
+
+
+@pytest.mark.usefixtures("gl_context", "jacksboro")
+def test_render_with_the_fixed_effects(tmp_path):
+    proc = _run(["--size", "96x54", "--ssao", "horizon", "--shadows", "fixed", "--shadow-map-size", "256",
+                 "--out", "fx.png"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert np.asarray(Image.open(tmp_path / "fx.png")).shape == (54, 96, 3)
+
+
+def test_unknown_effect_setup_lists_the_valid_ones(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli_main(["--shadows", "soft"])
+    assert exc.value.code == 2 and "raymarch" in capsys.readouterr().err
