@@ -15,7 +15,8 @@ Matrix: presets grossglockner and karwendel x 640x360 and 1280x720 x sun elevati
   march) + compose time above the unshadowed frame, relative to the original CSM 4096; percent
   misclassified sun-facing terrain pixels (aoshadow_bench's image-based shadow term), split
   into false lit / false shadow and by view distance to explain the CSM's error.
-- Compact G-buffer: bytes per pixel, (geometry + compose) time ratio, max position error.
+- Compact G-buffer: bytes per pixel, (geometry + compose) time ratio (the two G-buffers rendered
+  alternately, 2 x reps frames each), max position error.
 
 Ground truth is cached (GroundTruthCache) under benchmarks/results/cache/.  The plot (time ratio
 against error, one point per configuration, method means joined along the Pareto front) goes to
@@ -61,12 +62,21 @@ AO_RUNS = {
     "horizon 4x8 half res": {"ssao_method": "horizon", "ssao_half_res": True, "ssao_blur_fix": True},
     "horizon 4x8 half res compact": {"ssao_method": "horizon", "ssao_half_res": True, "ssao_blur_fix": True,
                                      "compact_gbuffer": True},
+    # the flat-plane fixes (tests/renderer/test_effects_hard_cases.py): what they cost and change here
+    "kernel32 guard + sky blur": {"ssao_sample_guard": True, "ssao_blur_sky": True},
+    "kernel8 guard + sky blur": {"ssao_kernel": 8, "ssao_sample_guard": True, "ssao_blur_sky": True},
+    "horizon 4x4 half res sky blur": {"ssao_method": "horizon", "ssao_kernel": 16, "ssao_half_res": True,
+                                      "ssao_blur_fix": True, "ssao_blur_sky": True},
 }
+CSM_FIXES = {"csm": True, "csm_far_fix": True, "csm_horizon_fix": True, "csm_bias_fix": True, "csm_skip_empty": True}
 SHADOW_RUNS = {
     BASELINE_SHADOW: {"csm": True},
     "csm 4096 far fix + skip": {"csm": True, "csm_far_fix": True, "csm_skip_empty": True},
     "csm 2048 far fix + skip": {"csm": True, "shadow_map_size": 2048, "csm_skip_empty": True, "csm_far_fix": True},
     "csm 1024 far fix + skip": {"csm": True, "shadow_map_size": 1024, "csm_skip_empty": True, "csm_far_fix": True},
+    "csm 4096 all fixes + skip": CSM_FIXES,
+    "csm 2048 all fixes + skip": {**CSM_FIXES, "shadow_map_size": 2048},
+    "csm 1024 all fixes + skip": {**CSM_FIXES, "shadow_map_size": 1024},
     "raymarch 1024 x 32": {"raymarch_shadows": True, "heightmap_size": 1024, "shadow_ray_steps": 32},
     "raymarch 1024 x 64": {"raymarch_shadows": True, "heightmap_size": 1024},
     "raymarch 2048 x 64": {"raymarch_shadows": True},
@@ -133,7 +143,7 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
 
     lattice_step = 4 * max(1, size[0] // 640)
     base = RenderSettings(sun_light_dir=_light(30.0))
-    plain, plain_stages = _median_frames(pipeline, camera, base, reps)
+    plain, _ = _median_frames(pipeline, camera, base, reps)
     pos = pipeline.targets.gbuffer.read_all("position").astype(np.float64)
     lattice = np.zeros(pos.shape[:2], bool)
     lattice[lattice_step // 2::lattice_step, lattice_step // 2::lattice_step] = True
@@ -207,7 +217,9 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
         log(f"shadows {elevation:g} deg")
     out["ground_truth_seconds"] = time.perf_counter() - t0  # includes the renders; cache hits make it small
 
-    compact, c_stages = _median_frames(pipeline, camera, base.replace(compact_gbuffer=True), reps)
+    compact_settings = base.replace(compact_gbuffer=True)
+    plain_stages, c_stages = _interleaved_stages(pipeline, camera, base, compact_settings, 2 * reps)
+    compact = pipeline.render(camera, compact_settings)
     rebuilt = reconstruct_positions(camera, pipeline.targets.gbuffer.read_depth())
     both = (pos[..., 3] > 0) & (rebuilt[..., 3] > 0)
     metres = np.linalg.norm(rebuilt[..., :3] - pos[..., :3], axis=-1)[both]
@@ -219,6 +231,18 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
                       "p999_relative_error": float(np.quantile(rel, 0.999)),
                       "pixels_differing_gt2": float((np.abs(compact.image.astype(int) - plain.image) > 2).any(-1).mean())}
     return out
+
+
+def _interleaved_stages(pipeline, camera, a, b, reps):
+    """Median stage times of settings ``a`` and ``b`` rendered alternately (after one warm-up
+    each), so that load on a shared machine hits both alike."""
+    pipeline.render(camera, a)
+    pipeline.render(camera, b)
+    frames = {0: [], 1: []}
+    for _ in range(reps):
+        for i, s in enumerate((a, b)):
+            frames[i].append(pipeline.render(camera, s).stats.stages_ms)
+    return tuple({k: statistics.median(f.get(k, 0.0) for f in fs) for k in fs[-1]} for fs in frames.values())
 
 
 # -- summary and plot ---------------------------------------------------------------------------
