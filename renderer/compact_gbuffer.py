@@ -11,11 +11,24 @@ unchanged: its position output (location 1) goes to GL_NONE through glDrawBuffer
 moderngl cannot express, so the draw buffers are set after every ``fbo.use()``.
 Float depth has its finest steps near 0; reverse-Z puts the far terrain there, and with the
 [0, 1] range no ``0.5 * z + 0.5`` rounds them away (the report's "not precise enough").
+
+The projection has its far plane at infinity (proj[2][2] = 0, proj[2][3] = near): row 2 of
+view_proj is near * (0, 0, 0, 1), so the vertex stage's clip z is ``near`` exactly (no rounded
+multiply-add), the stored depth is near / w and the reconstruction near / depth; with near = 1
+that is fl(1 / w) and fl(1 / depth), two correctly rounded operations: the depth round trip of
+the vertex stage's w is <= 1.5 float32 units (8.4e-8 measured on llvmpipe,
+tests/renderer/test_reverse_z_gpu.py).  The finite form (``far`` given) rounds twice more in
+clip z = p22 * z + p23 and once in depth + p22 (2.1e-7); it is kept for comparison and the CPU
+models (test_effects_hard_cases.py).  With the infinite far the GPU no longer clips at
+``camera.far`` in this path: the CPU frustum culling (selection.py, the camera's finite
+frustum) still drops tiles wholly beyond it, a tile straddling it is drawn whole.  Sky stays
+depth 0 (w = infinity).
 """
 
 from __future__ import annotations
 
 import ctypes
+import math
 from contextlib import contextmanager
 
 import numpy as np
@@ -33,22 +46,39 @@ COMPACT_LAYOUT = (("albedo", 3, "f1"), ("normal", 2, "u2"), ("distance", 1, "u4"
 BYTES_PER_PIXEL = {"original": 3 + 16 + 4 + 4 + 4, "compact": 3 + 4 + 4 + 4}
 
 
-def reverse_z_projection(fov_deg: float, aspect: float, near: float, far: float) -> np.ndarray:
-    """Perspective with clip z in [0, w]: depth 1 at ``near``, 0 at ``far`` (for ZERO_TO_ONE)."""
+def reverse_z_projection(fov_deg: float, aspect: float, near: float, far: float | None = None) -> np.ndarray:
+    """Perspective with clip z in [0, w] (for ZERO_TO_ONE): depth 1 at ``near``, 0 at ``far``.
+
+    ``far`` None or inf: the far plane at infinity, clip z = near, depth = near / w (the finite
+    form's limit: near / (far - near) -> 0, far * near / (far - near) -> near)."""
+    if not 0.0 < near < (math.inf if far is None else far):
+        raise ValueError(f"need 0 < near < far, got near {near}, far {far}")
     f = 1.0 / np.tan(np.radians(fov_deg) / 2.0)
     m = np.zeros((4, 4))
     m[0, 0], m[1, 1] = f / aspect, f
-    m[2, 2] = near / (far - near)
-    m[2, 3] = far * near / (far - near)
+    if far is None or math.isinf(far):
+        m[2, 2], m[2, 3] = 0.0, near
+    else:
+        m[2, 2] = near / (far - near)
+        m[2, 3] = far * near / (far - near)
     m[3, 2] = -1.0
     return m
 
 
-def reverse_z_camera_config(camera) -> dict:
-    """``camera.camera_config()`` with the reverse-Z projection (atmosphere, SSAO and compose
-    only use proj through xy or the inverse, so they keep working)."""
+def compact_projection(camera, far: float | None = None) -> np.ndarray:
+    """The compact G-buffer's projection: reverse-Z, far plane at infinity unless ``far``."""
+    return reverse_z_projection(camera.fov_deg, camera.aspect, camera.near, far)
+
+
+def reverse_z_camera_config(camera, far: float | None = None) -> dict:
+    """``camera.camera_config()`` with the reverse-Z projection (infinite far unless ``far``).
+
+    The other passes keep working: SSAO uses view_proj's xy and w (row 3, unchanged), the
+    atmosphere unprojects (x, y, 1, 1) through inv_proj (finite: the infinite projection is
+    invertible, ndc z = 1 is the near plane, only the ray's direction is used), compose and the
+    blurs read positions through gbuffer_position.glsl, CSM uses camera.view."""
     cfg = dict(camera.camera_config())
-    proj = reverse_z_projection(camera.fov_deg, camera.aspect, camera.near, camera.far)
+    proj = compact_projection(camera, far)
     view = np.asarray(cfg["view"], dtype=np.float64)
     view_proj = proj @ view
     cfg.update(proj=proj, view_proj=view_proj, inv_view_proj=np.linalg.inv(view_proj),
@@ -56,11 +86,12 @@ def reverse_z_camera_config(camera) -> dict:
     return cfg
 
 
-def reconstruct_positions(camera, depth: np.ndarray) -> np.ndarray:
+def reconstruct_positions(camera, depth: np.ndarray, far: float | None = None) -> np.ndarray:
     """(H, W, 4) float64 xyz + distance from a (H, W) depth read-back (top row first), as the
-    shader does it; w = -1 where depth is 0 (sky).  For measuring the reconstruction error."""
+    shader does it; w = -1 where depth is 0 (sky).  For measuring the reconstruction error.
+    ``far`` must be the one the depth was rendered with (``reverse_z_camera_config``)."""
     h, w = depth.shape
-    proj = reverse_z_projection(camera.fov_deg, camera.aspect, camera.near, camera.far)
+    proj = compact_projection(camera, far)
     d = depth.astype(np.float64)
     view_depth = np.where(d > 0, proj[2, 3] / np.maximum(d + proj[2, 2], 1e-30), 0.0)
     x = ((np.arange(w) + 0.5) / w * 2.0 - 1.0)[None, :]

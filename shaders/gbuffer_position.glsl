@@ -2,11 +2,15 @@
 // coordinate, from the RGBA32F target (the original) or reconstructed from the depth buffer.
 //
 // POSITION_FROM_DEPTH 1 (the compact G-buffer, REFERENCE section 3): the geometry pass ran with
-// glClipControl(LOWER_LEFT, ZERO_TO_ONE) and a reverse-Z projection (near -> 1, far -> 0) into a
-// D32F depth buffer cleared to 0 (sky). Float depth keeps ~24 significant bits near 0, which is
-// where reverse-Z puts the far terrain, so view depth = proj[3][2] / (depth + proj[2][2]) keeps
-// its relative precision out to hundreds of km. NDC comes from the texel centre (not the raw uv:
-// SSAO samples land anywhere inside a texel, the stored depth belongs to its centre).
+// glClipControl(LOWER_LEFT, ZERO_TO_ONE) and a reverse-Z projection (near -> 1, infinity -> 0)
+// into a D32F depth buffer cleared to 0 (sky). Float depth keeps ~24 significant bits near 0,
+// which is where reverse-Z puts the far terrain, so view depth = proj[3][2] / (depth + proj[2][2])
+// keeps its relative precision out to hundreds of km. The renderer's projection has its far plane
+// at infinity (renderer/compact_gbuffer.py): proj[2][2] = 0 and proj[3][2] = near, so clip z is
+// near exactly, depth = near / w and this is near / depth, one correctly rounded divide (the
+// + 0.0 is exact; the general form also serves a finite-far projection). NDC comes from the
+// texel centre (not the raw uv: SSAO samples land anywhere inside a texel, the stored depth
+// belongs to its centre).
 // Returns xyz = position relative to the camera, w = distance; w = -1 for sky.
 //
 // Uniforms: texin_position (RGBA32F, POSITION_FROM_DEPTH 0) or texin_depth (D32F, 1), NEAREST.
