@@ -33,7 +33,7 @@ uniform highp sampler2D texin_depth;
 
 highp vec4 gbuffer_position(highp vec2 uv) {
     highp vec2 size = vec2(textureSize(texin_depth, 0));
-    highp vec2 texel = min(floor(uv * size), size - 1.0);
+    highp vec2 texel = clamp(floor(uv * size), vec2(0.0), size - 1.0);  // SSAO steps leave the frame
     highp float depth = texelFetch(texin_depth, ivec2(texel), 0).r;
     if (depth <= 0.0) return vec4(0.0, 0.0, 0.0, -1.0);
     highp float view_depth = camera.proj[3][2] / (depth + camera.proj[2][2]);

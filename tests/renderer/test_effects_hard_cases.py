@@ -2,14 +2,15 @@
 
 Scenes are DEM rasters made from functions (renderer.dem.dem_from_arrays -> DemTileSource), so the
 whole pipeline runs on them; expectations come from the exact CPU ground truth on the same DEM
-(renderer/groundtruth.py, itself checked against closed forms in test_groundtruth.py) or from the
-closed form where one is trivial (a flat plane: AO 1, never shadowed; sun below the horizon: all
-shadowed).  Tolerances, each with its reason, are in TOLERANCES.
+(renderer/groundtruth.py, itself checked against closed forms in test_groundtruth.py) or from a
+closed form (a flat plane: AO 1, never shadowed; sun below the horizon: all shadowed; a long canyon's
+centre line: AO 1 / sqrt(1 + (2H/W)^2)).  Tolerances, each with its reason, are in TOLERANCES.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -53,11 +54,15 @@ def _original_flat_param(name: str):
                         id=f"{name}-original")
 
 
-SHADOWS = {"csm": {"csm": True, "csm_far_fix": True, "csm_horizon_fix": True, "shadow_map_size": 2048},
+SHADOWS = {"csm": {"csm": True, "csm_far_fix": True, "csm_horizon_fix": True, "csm_bias_fix": True, "shadow_map_size": 2048},
            "raymarch": {"raymarch_shadows": True, "heightmap_size": 1024}}
 TOLERANCES = {
     "flat_ao_min": 0.99,            # the issue's bound; R8 rounding is 1/255
     "canyon_floor": 0.02,           # the issue's bound, horizon slices only (the kernel's (1-occ/N)^3 is another quantity)
+    # the ground truth (of the drawn surface) vs the closed form on a canyon's centre line: the ball cuts
+    # the rims of the azimuths near the axis (+0.0036 at R = 214 m, 45 deg canyon) and the zoom-18 mesh
+    # (1.6 m vertices) moves a sharp rim outwards by up to a vertex (+0.009, steep canyon)
+    "canyon_truth_vs_closed_form": 0.012,
     "flat_shadowed_max": 0.001,     # fraction of flat-plane pixels shadowed (acne) at any sun above it
     "fade_abs": 0.03,               # AO in the 50-65 km band vs the linear ramp (blur spreads ~2 px)
     "reverse_z_rel": 1e-7,          # the issue's bound
@@ -85,6 +90,35 @@ def flat_dem():
 @pytest.fixture(scope="module")
 def relief_dem():
     return _dem(_ridge_and_canyon, 0.06, 0.045, 0.0001, "ridge and canyon")
+
+
+# name -> (centre y, depth H, floor half-width, rim half-width W/2) in metres; long east-west canyons
+# (the DEM's 1.5 km), 800 m apart, so neither is in the other's frame or SSAO ball
+CANYONS = {"45deg": (-400.0, 70.0, 30.0, 100.0), "steep": (400.0, 50.0, 45.0, 50.0)}
+CANYON_ALTITUDE, CANYON_FOV = 2000.0, 10.0  # straight down: R = 214 m, 3.2 m pixels, the frame 618 x 338 m
+
+
+def _canyons(x, y):
+    """1000 m plateau; each canyon's floor |y - c| < a sits H lower, its walls rise linearly to the rim."""
+    h = np.full(np.broadcast(x, y).shape, 1000.0)
+    for c, depth, a, rim in CANYONS.values():
+        h -= depth * (1.0 - np.clip((np.abs(y - c) - a) / (rim - a), 0.0, 1.0))
+    return h
+
+
+@pytest.fixture(scope="module")
+def canyons_dem():
+    return _dem(_canyons, 0.01, 0.01, 0.00002, "two canyons")  # 1.5 x 2.2 m cells
+
+
+@pytest.fixture(scope="module")
+def canyons(gl_context, shared_cache, canyons_dem):  # noqa: F811
+    from renderer.demtiles import DemTileSource
+    from renderer.pipeline import Pipeline
+
+    p = Pipeline(gl_context, DemTileSource(canyons_dem), cache=shared_cache)
+    yield p
+    p.release()
 
 
 @pytest.fixture(scope="module")
@@ -116,13 +150,45 @@ def _world(x, y, alt):
 
 
 def _near_and_far_camera(size=SIZE):
-    """0.7 m above the plane, pitched 15 deg down: the bottom row meets it ~1 m away, the horizon
-    is in view, so one frame holds 1 m, 50 km, the fade band, 100+ km and the sky."""
+    """0.7 m above the plane, pitched 15 deg down: the bottom row meets it ~1 m away; the top
+    terrain row is ~180-250 world units away (the next one up is sky, 0.25 deg above the horizontal)."""
     from renderer.camera import Camera
 
     eye = _world(0.0, -100000.0, 500.7)
     target = _world(0.0, -100000.0 + 1000.0, 500.7 - 1000.0 * math.tan(math.radians(15.0)))
-    return Camera(eye, target, SIZE, 60.0, near=0.1)
+    return Camera(eye, target, size, 60.0, near=0.1)
+
+
+def _grazing_camera(aim_north_m: float, size=SIZE, row: int = 20):
+    """0.7 m above the plane, 90 deg field of view, ``row``'s centre ray through the plane point
+    ``aim_north_m`` north of the eye: the bottom row meets the plane ~1.04 world units away, ``row``
+    (a few 1e-5 rad below the horizon) tens of km away and ~1.7 times as far at the frame's sides."""
+    from renderer.camera import Camera
+
+    fov = 90.0
+    eye = _world(0.0, -100000.0, 500.7)
+    aim = _world(0.0, -100000.0 + aim_north_m, 500.0) - eye
+    above_axis = math.atan((1.0 - (row + 0.5) / (size[1] / 2)) * math.tan(math.radians(fov / 2)))
+    pitch = math.asin(aim[2] / np.linalg.norm(aim)) - above_axis
+    return Camera(eye, eye + 1000.0 * np.array([0.0, math.cos(pitch), math.sin(pitch)]), size, fov, near=0.1)
+
+
+def _spans_1_m_to_49_km(dist) -> bool:
+    # world units (the SSAO radius's and fade's; 1.44 per metre here)
+    return bool(((dist > 0) & (dist < 1.5)).sum() > 100 and ((dist > 45000.0) & (dist < 49000.0)).sum() > 10)
+
+
+@pytest.fixture(scope="module")
+def near_and_far_camera(flat):
+    """A frame of the plane with pixels nearer than 1.5 and between 45 and 49 km.  Searched, not
+    computed: the grazing row's distance is h / angle with h ~ 1, and the plane as drawn (llvmpipe)
+    sits 0.001-0.2 m below 500 m at 10-40 km, by tile, which moves that row by up to ~20 %."""
+    for aim in (21000.0, 20000.0, 22000.0, 19000.0, 23000.0, 18000.0, 24000.0):
+        camera = _grazing_camera(aim)
+        flat.render(camera, _settings())
+        if _spans_1_m_to_49_km(_positions(flat)[..., 3]):
+            return camera
+    pytest.fail("no aim from 18 to 24 km north gives pixels both nearer than 1.5 and at 45-49 km")
 
 
 def _far_camera(size=SIZE):
@@ -147,6 +213,22 @@ def _settings(elevation=30.0, azimuth=180.0, **kw):
 
     light = tuple(float(v) for v in light_direction(azimuth, 90.0 - elevation)) + (0.0,)
     return RenderSettings(sun_light_dir=light, **kw)
+
+
+# how far (full-resolution pixels) AO spreads from a texel: the level-1 blur's taps at +-1.087 texels
+# reach 2 texels per direction; at half resolution 2 half-size texels plus the upsampler's 2 x 2
+BLUR_REACH_PX = {"full": 2, "half": 6}
+
+
+def _dilate(mask: np.ndarray, reach: int) -> np.ndarray:
+    """``mask`` grown by ``reach`` pixels (a square: the separable blur's footprint)."""
+    h, w = mask.shape
+    padded = np.pad(mask, reach)
+    out = np.zeros_like(mask)
+    for dy in range(2 * reach + 1):
+        for dx in range(2 * reach + 1):
+            out |= padded[dy:dy + h, dx:dx + w]
+    return out
 
 
 def _ao(pipeline) -> np.ndarray:
@@ -205,9 +287,9 @@ def test_reverse_z_orders_400k_pairs_0_01_percent_apart():
 # -- AO ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("name, fix", [_original_flat_param(n) for n in sorted(SSAO_VARIANTS)]
                          + [pytest.param(n, "guarded", id=f"{n}-guarded") for n in sorted(SSAO_VARIANTS)])
-def test_flat_plane_ao_from_1_m_to_50_km_and_at_the_screen_borders(gl_ok, flat, name, fix):
+def test_flat_plane_ao_from_1_m_to_50_km_and_at_the_screen_borders(gl_ok, flat, near_and_far_camera, name, fix):
     kw = _guarded(name) if fix == "guarded" else SSAO_VARIANTS[name]
-    camera = _near_and_far_camera()
+    camera = near_and_far_camera
     flat.render(camera, _settings(ssao=True, **kw))
     pos = _positions(flat) if not kw.get("compact_gbuffer") else None
     if pos is None:
@@ -216,8 +298,12 @@ def test_flat_plane_ao_from_1_m_to_50_km_and_at_the_screen_borders(gl_ok, flat, 
         flat.render(camera, _settings(ssao=True, **kw))
     ao = _ao(flat)
     dist = pos[..., 3]
-    inner = (dist > 0) & (dist < 49000.0)
-    assert dist[inner].min() < 1.5 and dist[inner].max() > 30.0  # the frame spans what it should
+    assert _spans_1_m_to_49_km(dist)  # this very frame, as the name says
+    # the blur is not depth-aware: it mixes the fade band's AO (50+ km, 0.5 beyond 65 km) into the
+    # pixels within its reach, e.g. 150 m away one row below the grazing row; those are left out
+    reach = BLUR_REACH_PX["half" if kw.get("ssao_half_res") else "full"]
+    inner = (dist > 0) & (dist < 49000.0) & ~_dilate(dist >= 50000.0, reach)
+    assert (inner & (dist > 45000.0)).sum() > 0 and (inner & (dist < 1.5)).sum() > 100
     border = np.zeros_like(inner)
     border[[0, -1], :] = border[:, [0, -1]] = True
     assert (inner & border).sum() > 100
@@ -247,6 +333,95 @@ def test_ao_fades_linearly_from_50_to_65_km(gl_ok, flat, name, fix):
     assert np.all(ao[~terrain] == 0.0)  # the sky gets ssao_falloff_to_value
 
 
+_STEEP_CANYON = (
+    "horizon slices march 8 steps (SSAO_KERNEL_SIZE 32 / 4 directions) of R/8 = 27 m; behind a sharp rim the "
+    "tangent z/t peaks at the rim (a kink) and only a step past it is found, so the horizon comes out low: "
+    "floor AO +0.01 to +0.09 over the ground truth (mean +0.044 to +0.049; centre line 0.74-0.77, truth 0.716, "
+    "closed form 0.707).  A numpy replica of the shader (within 1/255 of the unblurred render): mean +0.050 at "
+    "8 steps (+0.059 with 16 directions), +0.021 at 16, -0.002 at 64, and 64 steps x 16 directions +0.007 "
+    "(3.2 m pixels): the step count, not directions, blur or resolution")
+
+
+class CanyonView(NamedTuple):
+    camera: object
+    local: np.ndarray      # (H, W, 3) metres from the canyon's centre line, x east along it
+    radius_m: np.ndarray   # the SSAO radius per pixel in metres
+    pixel_m: float         # one pixel on the floor
+    truth: np.ndarray      # ground-truth AO, NaN off the floor
+    closed_form: float
+
+
+@pytest.fixture(scope="module")
+def canyon_view(canyons):
+    """Per canyon (computed once): the straight-down view, its positions and the floor's ground truth
+    on the drawn tiles (all at one zoom, so the truth's surface is the one drawn)."""
+    from renderer import groundtruth as gt
+    from renderer.camera import Camera
+    from renderer.geo import EARTH_RADIUS
+
+    views = {}
+
+    def view(name: str) -> CanyonView:
+        if name not in views:
+            centre, depth, floor_half, rim = CANYONS[name]
+            floor_alt = 1000.0 - depth
+            camera = Camera(_world(0.0, centre, floor_alt + CANYON_ALTITUDE), _world(0.0, centre, floor_alt), SIZE,
+                            CANYON_FOV)
+            frame = canyons.render(camera, _settings(quality=4.0))  # quality 4: zoom 18 (1.6 m vertices)
+            zooms = {t.z for t in frame.tiles}
+            assert len(zooms) == 1, zooms
+            pos = _positions(canyons)
+            world = pos[..., :3] + np.asarray(camera.position, dtype=np.float64)
+            hf = gt.Heightfield.from_tiles(canyons.source, LAT0 + math.degrees(centre / EARTH_RADIUS), LON0,
+                                           600.0, zooms.pop())
+            local = hf.frame.world_to_local(world)
+            mask = (pos[..., 3] > 0) & (np.abs(local[..., 1]) < floor_half)
+            radius = gt.ssao_radius(pos[..., 3])
+            truth = gt.per_pixel(hf, world, None, mask, radius=radius, directions=16).ao
+            views[name] = CanyonView(camera, local, radius * hf.frame.scale,
+                                     2.0 * CANYON_ALTITUDE * math.tan(math.radians(CANYON_FOV / 2.0)) / SIZE[1],
+                                     truth, 1.0 / math.sqrt(1.0 + (depth / rim) ** 2))  # 2H/W = H/rim
+        return views[name]
+    return view
+
+
+@pytest.mark.parametrize("name", ["horizon", "horizon_half"])
+@pytest.mark.parametrize("canyon", ["45deg", pytest.param("steep", marks=pytest.mark.xfail(
+    reason=_STEEP_CANYON, strict=True))])
+def test_horizon_ao_on_a_canyon_floor_matches_truth_and_closed_form(gl_ok, canyons, canyon_view, name, canyon):
+    """Horizon-slice AO on the floor of a long canyon seen straight down (depth H, rims W apart)
+    against the ground truth per pixel and, on the centre line, 1 / sqrt(1 + (2H/W)^2).
+
+    Only the horizon slices estimate this quantity; the kernel's (1 - occluded/N)^3 is another one.
+    Straight down, the G-buffer point at a step's projection is the terrain column at that step (a
+    slanted view returns the surface nearer the camera along the view ray, off the slice).  The
+    method sees only the frame: a step leaving it is clamped onto a border texel (a nearer point in
+    another azimuth: AO down to -0.06 within R of the left and right edges), so pixels whose ball
+    leaves the frame along the canyon are left out; across it both rims are in view.  45 deg walls
+    keep the tangent to the rim nearly flat along the wall, so 8 steps of R/8 come close (numpy
+    replica of the shader, 16 directions: +0.007 at 8 steps, 0.000 +- 0.001 at 64); sharp rims are
+    beyond 8 steps (``steep``, a strict xfail).  4 directions alone scatter by -0.015 to +0.028 per
+    pixel; the blur brings that to -0.004 to +0.012."""
+    kw = _guarded(name)
+    view = canyon_view(canyon)
+    canyons.render(view.camera, _settings(ssao=True, quality=4.0, **kw))
+    ao = _ao(canyons)
+    x, y = view.local[..., 0], np.abs(view.local[..., 1])
+    floor_half = CANYONS[canyon][2]
+    # the blur mixes the walls' AO into the floor rows within its reach of their feet
+    reach = BLUR_REACH_PX["half" if kw.get("ssao_half_res") else "full"]
+    in_frame = np.abs(x) + view.radius_m < np.abs(x[np.isfinite(view.truth)]).max()
+    floor = np.isfinite(view.truth) & (y < floor_half - (reach + 0.5) * view.pixel_m) & in_frame
+    centre = floor & (y < view.pixel_m)
+    assert floor.sum() > 200 and centre.sum() > 50
+    # the setup makes the closed form apply (walls, apart from the cut rims far along the axis, in the ball)
+    assert np.abs(view.truth[centre] - view.closed_form).max() <= TOLERANCES["canyon_truth_vs_closed_form"]
+    err = ao - view.truth
+    assert np.abs(err[floor]).max() <= TOLERANCES["canyon_floor"], (name, err[floor].min(), err[floor].max())
+    off = np.abs(ao[centre] - view.closed_form)
+    assert off.max() <= TOLERANCES["canyon_floor"], (name, view.closed_form, ao[centre].min(), ao[centre].max())
+
+
 def _relief_truth(relief_dem, camera, pos, mask, **kw):
     from renderer import groundtruth as gt
 
@@ -256,7 +431,7 @@ def _relief_truth(relief_dem, camera, pos, mask, **kw):
 
 
 @pytest.mark.parametrize("method", sorted(SHADOWS))
-@pytest.mark.parametrize("elevation", [90.0])  # 1-5 deg: not yet measurable with the image-based term
+@pytest.mark.parametrize("elevation", [90.0])  # 1-5 deg: test_effects_shadows.py reads the term per pixel
 def test_flat_plane_is_never_shadowed(gl_ok, flat, method, elevation):
     camera = _near_and_far_camera()
     shadowed, usable, pos = _shadow_term(flat, camera, _settings(elevation, 135.0), SHADOWS[method])
