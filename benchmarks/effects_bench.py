@@ -62,6 +62,9 @@ AO_RUNS = {
     "horizon 4x8 half res": {"ssao_method": "horizon", "ssao_half_res": True, "ssao_blur_fix": True},
     "horizon 4x8 half res compact": {"ssao_method": "horizon", "ssao_half_res": True, "ssao_blur_fix": True,
                                      "compact_gbuffer": True},
+    "horizon 4x8 refined": {"ssao_method": "horizon", "ssao_blur_fix": True, "ssao_horizon_refine": True},
+    "horizon 4x4 half res refined": {"ssao_method": "horizon", "ssao_kernel": 16, "ssao_half_res": True,
+                                     "ssao_blur_fix": True, "ssao_horizon_refine": True},
     # the flat-plane fixes (tests/renderer/test_effects_hard_cases.py): what they cost and change here
     "kernel32 guard + sky blur": {"ssao_sample_guard": True, "ssao_blur_sky": True},
     "kernel8 guard + sky blur": {"ssao_kernel": 8, "ssao_sample_guard": True, "ssao_blur_sky": True},

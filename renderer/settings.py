@@ -69,6 +69,7 @@ class RenderSettings:
     ssao_half_res: bool = False        # half resolution + depth-aware upsampling
     ssao_sample_guard: bool = False    # kernel: skip off-screen/behind samples, sky unoccluded, tangent-plane test
     ssao_blur_sky: bool = False        # the blur gives sky texels weight 0 (the original blurs them in)
+    ssao_horizon_refine: bool = False  # horizon: refine each slice's best step (sharp rims)
     csm: bool = False
     shadow_cascades: int = 4
     shadow_map_size: int = 4096
@@ -149,6 +150,7 @@ class RenderSettings:
             "SHADOW_RAYMARCH": int(self.raymarch_shadows),
             "SHADOW_RAY_STEPS": self.shadow_ray_steps, "POSITION_FROM_DEPTH": int(self.compact_gbuffer),
             "SSAO_SAMPLE_GUARD": int(self.ssao_sample_guard), "SSAO_BLUR_SKY": int(self.ssao_blur_sky),
+            "SSAO_HORIZON_REFINE": int(self.ssao_horizon_refine),
         }
 
     def height_line_uniforms(self) -> dict:

@@ -24,6 +24,11 @@
 // above max(horizon, tangent plane) per slice (the CPU ground truth's integral,
 // renderer/groundtruth.py), normalised by the unoccluded sum. Not cubed: it estimates the
 // ground truth's quantity directly.
+// SSAO_HORIZON_REFINE 1 (method 1): around each slice's best step, two more levels of two
+// fetches (+-step/4, then +-step/8 about the better one): 4 more per direction. Why: behind a
+// sharp rim the tangent peaks at the rim and a step lands up to a whole step past it; on a
+// canyon with 45 deg rims 8 steps read the floor 0.044-0.049 too open
+// (tests/renderer/test_effects_hard_cases.py).
 // Both: faded from 50 km to 65 km towards ssao_falloff_to_value; sky gets that value.
 // SSAO_RESOLUTION 2: drawn into a half-size target (ssao_upsample.frag brings it back); only
 // the noise tiling depends on it.
@@ -39,6 +44,7 @@
 //   SSAO_RESOLUTION      int  default 1   1 full, 2 half
 //   POSITION_FROM_DEPTH  int  default 0   see gbuffer_position.glsl
 //   OCTAHEDRAL_ENCODER   int  default 0   must match the geometry pass (see encoder.glsl)
+//   SSAO_HORIZON_REFINE  int  default 0   0, 1 (read with SSAO_METHOD 1)
 //   SSAO_HORIZON_DIRECTIONS  int  default 4  (not an axis)
 // Includes: precision.glsl, ubo/camera_config.glsl, ubo/shared_config.glsl, encoder.glsl,
 //           gbuffer_position.glsl
@@ -89,6 +95,12 @@ uniform highp vec3 samples[SSAO_KERNEL_SIZE];
 #else
 #ifndef SSAO_HORIZON_DIRECTIONS
 #define SSAO_HORIZON_DIRECTIONS 4
+#endif
+#ifndef SSAO_HORIZON_REFINE
+#define SSAO_HORIZON_REFINE 0
+#endif
+#if SSAO_HORIZON_REFINE != 0 && SSAO_HORIZON_REFINE != 1
+#error SSAO_HORIZON_REFINE must be 0 or 1
 #endif
 #if SSAO_HORIZON_DIRECTIONS < 1 || SSAO_HORIZON_DIRECTIONS > SSAO_KERNEL_SIZE
 #error SSAO_HORIZON_DIRECTIONS must be between 1 and SSAO_KERNEL_SIZE
@@ -157,8 +169,18 @@ highp float ssao_slice(highp float a, highp float b, highp float e) {
     return a * (0.25 * 3.14159265 - 0.5 * e - 0.25 * sin(2.0 * e)) + 0.5 * b * cos(e) * cos(e);
 }
 
+// the elevation tangent of the G-buffer point seen at slice distance t; -1e6 if none counts
+highp float ssao_horizon_tangent(highp vec3 pos_cws, highp vec2 dir, highp float t, highp float radius) {
+    highp vec4 hit = gbuffer_position(ssao_project(pos_cws + vec3(dir * t, 0.0)).xy);
+    highp vec3 v = hit.xyz - pos_cws;
+    highp float horizontal = length(v.xy);
+    if (hit.w > 0.0 && horizontal > radius * 1e-3 && dot(v, v) < radius * radius) return v.z / horizontal;
+    return -1e6;
+}
+
 highp float ssao_horizon(highp vec3 pos_cws, highp vec3 normal, highp vec3 random_vec, highp float radius) {
     const int steps = SSAO_KERNEL_SIZE / SSAO_HORIZON_DIRECTIONS;
+    highp float step_len = radius / float(steps);
     highp float rotation = atan(random_vec.y, random_vec.x);
     highp float visible = 0.0;
     highp float open_sky = 0.0;
@@ -166,14 +188,31 @@ highp float ssao_horizon(highp vec3 pos_cws, highp vec3 normal, highp vec3 rando
         highp float phi = rotation + 6.28318531 * float(d) / float(SSAO_HORIZON_DIRECTIONS);
         highp vec2 dir = vec2(sin(phi), cos(phi));
         highp float max_tan = -1e6;
+        highp float best_t = 0.5 * step_len;
         for (int s = 0; s < steps; ++s) {
-            highp float t = radius * (float(s) + 0.5) / float(steps);
-            highp vec4 hit = gbuffer_position(ssao_project(pos_cws + vec3(dir * t, 0.0)).xy);
-            highp vec3 v = hit.xyz - pos_cws;
-            highp float horizontal = length(v.xy);
-            if (hit.w > 0.0 && horizontal > radius * 1e-3 && dot(v, v) < radius * radius)
-                max_tan = max(max_tan, v.z / horizontal);
+            highp float t = (float(s) + 0.5) * step_len;
+            highp float tangent = ssao_horizon_tangent(pos_cws, dir, t, radius);
+            if (tangent > max_tan) {
+                max_tan = tangent;
+                best_t = t;
+            }
         }
+#if SSAO_HORIZON_REFINE == 1
+        // the horizon peaks at a rim (a kink): the step past it sees the rim's top from further
+        // away, tangent H / (t_rim + delta); halving the bracket twice leaves delta <= step / 8
+        for (int level = 1; level <= 2; ++level) {
+            highp float offset = step_len / float(2 << level);
+            highp float centre = best_t;
+            for (int side = -1; side <= 1; side += 2) {
+                highp float t = clamp(centre + float(side) * offset, 0.0, radius);
+                highp float tangent = ssao_horizon_tangent(pos_cws, dir, t, radius);
+                if (tangent > max_tan) {
+                    max_tan = tangent;
+                    best_t = t;
+                }
+            }
+        }
+#endif
         highp float a = dot(normal.xy, dir);
         highp float b = normal.z;
         highp float tangent_plane = -atan(a, b);

@@ -25,6 +25,9 @@ SSAO_VARIANTS = {
     "horizon": {"ssao_method": "horizon", "ssao_blur_fix": True},
     "horizon_half": {"ssao_method": "horizon", "ssao_half_res": True, "ssao_blur_fix": True},
     "compact_horizon": {"ssao_method": "horizon", "compact_gbuffer": True},
+    "horizon_refined": {"ssao_method": "horizon", "ssao_blur_fix": True, "ssao_horizon_refine": True},
+    "horizon_half_refined": {"ssao_method": "horizon", "ssao_half_res": True, "ssao_blur_fix": True,
+                             "ssao_horizon_refine": True},
 }
 # the named fixes of the flat-plane failures (neither is the original's): SSAO_SAMPLE_GUARD (kernel
 # only: behind/off-screen samples skipped, sky unoccluded, tangent-plane test) and SSAO_BLUR_SKY
@@ -385,9 +388,21 @@ def canyon_view(canyons):
     return view
 
 
-@pytest.mark.parametrize("name", ["horizon", "horizon_half"])
-@pytest.mark.parametrize("canyon", ["45deg", pytest.param("steep", marks=pytest.mark.xfail(
-    reason=_STEEP_CANYON, strict=True))])
+_STEEP_CANYON_REFINED = (
+    "SSAO_HORIZON_REFINE finds the rims (floor mean +0.010 full / +0.007 half resolution, was +0.049 / +0.044; "
+    "centre line 0.723 / 0.721, truth 0.716): what is left is the scatter of 4 noise-rotated directions, which "
+    "the blur does not average out next to sharp walls (per pixel -0.019 .. +0.033 full, -0.021 .. +0.027 half); "
+    "a third refinement level (step / 16) moves the mean to +0.007 / +0.004 and leaves the scatter")
+
+
+def _canyon_params():
+    for name in ("horizon", "horizon_half", "horizon_refined", "horizon_half_refined"):
+        yield pytest.param(name, "45deg", id=f"45deg-{name}")
+        reason = _STEEP_CANYON_REFINED if SSAO_VARIANTS[name].get("ssao_horizon_refine") else _STEEP_CANYON
+        yield pytest.param(name, "steep", marks=pytest.mark.xfail(reason=reason, strict=True), id=f"steep-{name}")
+
+
+@pytest.mark.parametrize("name, canyon", list(_canyon_params()))
 def test_horizon_ao_on_a_canyon_floor_matches_truth_and_closed_form(gl_ok, canyons, canyon_view, name, canyon):
     """Horizon-slice AO on the floor of a long canyon seen straight down (depth H, rims W apart)
     against the ground truth per pixel and, on the centre line, 1 / sqrt(1 + (2H/W)^2).

@@ -50,6 +50,8 @@ AXES = {  # name: (values, default)
     "CURTAIN_MODE": ((0, 1, 2, 3), 1),
     "DISTANCE_ENCODING": ((0, 1), 0),
     "SSAO_SAMPLE_GUARD": ((0, 1), 0),
+    "SSAO_METHOD": ((0, 1), 0),
+    "SSAO_HORIZON_REFINE": ((0, 1), 0),
     "SSAO_BLUR_SKY": ((0, 1), 0),
 }
 
@@ -57,7 +59,7 @@ PROGRAM_AXES = {
     "tile": ("OVERLAY_MODE", "NORMAL_MODE", "CURTAIN_MODE", "OCTAHEDRAL_ENCODER", "DISTANCE_ENCODING"),
     "shadowmap": ("CURTAIN_MODE",),
     "atmosphere_bg": (),
-    "ssao": ("SSAO_KERNEL_SIZE", "OCTAHEDRAL_ENCODER", "SSAO_SAMPLE_GUARD"),
+    "ssao": ("SSAO_KERNEL_SIZE", "OCTAHEDRAL_ENCODER", "SSAO_SAMPLE_GUARD", "SSAO_METHOD", "SSAO_HORIZON_REFINE"),
     "ssao_blur": ("SSAO_BLUR_DIRECTION", "SSAO_BLUR_SKY"),
     "compose": ("OVERLAY_MODE", "OVERLAY_POSTSHADING", "SSAO_ENABLED", "CSM_ENABLED",
                 "SHADOW_CASCADES", "HEIGHT_LINES", "OCTAHEDRAL_ENCODER", "CSM_HORIZON_FIX", "CSM_BIAS_FIX"),
@@ -69,6 +71,7 @@ CONDITIONS = {
     "SHADOW_CASCADES": [{"CSM_ENABLED": 1}],
     "CSM_HORIZON_FIX": [{"CSM_ENABLED": 1}],
     "CSM_BIAS_FIX": [{"CSM_ENABLED": 1}],
+    "SSAO_HORIZON_REFINE": [{"SSAO_METHOD": 1}],
 }
 
 COMBINED = {
@@ -101,7 +104,7 @@ STAGE_AXES = {
     "shadowmap.vert": {"CURTAIN_MODE"},
     "shadowmap.frag": set(),
     "atmosphere_bg.frag": set(),
-    "ssao.frag": {"SSAO_KERNEL_SIZE", "OCTAHEDRAL_ENCODER", "SSAO_SAMPLE_GUARD"},
+    "ssao.frag": {"SSAO_KERNEL_SIZE", "OCTAHEDRAL_ENCODER", "SSAO_SAMPLE_GUARD", "SSAO_METHOD"},
     "ssao_blur.frag": {"SSAO_BLUR_DIRECTION", "SSAO_BLUR_SKY"},
     "compose.frag": {"OVERLAY_MODE", "SSAO_ENABLED", "CSM_ENABLED", "HEIGHT_LINES",
                      "OCTAHEDRAL_ENCODER"},
@@ -233,7 +236,7 @@ def test_dependent_axes_are_tested_only_when_they_matter(preprocessor):
     ("ssao.frag", {"SSAO_KERNEL_SIZE": 65}), ("compose.frag", {"CSM_ENABLED": 1, "SHADOW_CASCADES": 5}),
     ("compose.frag", {"OCTAHEDRAL_ENCODER": 2}), ("compose.frag", {"CSM_ENABLED": 1, "CSM_HORIZON_FIX": 2}),
     ("compose.frag", {"CSM_ENABLED": 1, "CSM_BIAS_FIX": 2}), ("ssao_blur.frag", {"SSAO_BLUR_DIRECTION": 2}),
-    ("ssao.frag", {"SSAO_SAMPLE_GUARD": 2}), ("ssao_blur.frag", {"SSAO_BLUR_SKY": 2}),
+    ("ssao.frag", {"SSAO_SAMPLE_GUARD": 2}), ("ssao.frag", {"SSAO_METHOD": 1, "SSAO_HORIZON_REFINE": 2}), ("ssao_blur.frag", {"SSAO_BLUR_SKY": 2}),
 ])
 def test_a_value_outside_an_axis_is_an_error(preprocessor, stage, defines):
     unit = unit_of(preprocessor, stage, defines, "es300")
