@@ -16,7 +16,8 @@ Matrix: presets grossglockner and karwendel x 640x360 and 1280x720 x sun elevati
   misclassified sun-facing terrain pixels (aoshadow_bench's image-based shadow term), split
   into false lit / false shadow and by view distance to explain the CSM's error.
 - Compact G-buffer: bytes per pixel, (geometry + compose) time ratio (the two G-buffers rendered
-  alternately, 2 x reps frames each), max position error.
+  alternately, 2 x reps frames each), position error where both kept the same surface (equal
+  normals) and the share of pixels where the depth tests kept different ones (seams, curtains).
 
 Ground truth is cached (GroundTruthCache) under benchmarks/results/cache/.  The plot (time ratio
 against error, one point per configuration, method means joined along the Pareto front) goes to
@@ -148,6 +149,7 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
     base = RenderSettings(sun_light_dir=_light(30.0))
     plain, _ = _median_frames(pipeline, camera, base, reps)
     pos = pipeline.targets.gbuffer.read_all("position").astype(np.float64)
+    normals = pipeline.targets.gbuffer.read_all("normal")
     lattice = np.zeros(pos.shape[:2], bool)
     lattice[lattice_step // 2::lattice_step, lattice_step // 2::lattice_step] = True
     terrain = (pos[..., 3] > 0) & lattice & (np.hypot(pos[..., 0], pos[..., 1]) < 0.9 * HF_HALF_EXTENT)
@@ -224,7 +226,12 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
     plain_stages, c_stages = _interleaved_stages(pipeline, camera, base, compact_settings, 2 * reps)
     compact = pipeline.render(camera, compact_settings)
     rebuilt = reconstruct_positions(camera, pipeline.targets.gbuffer.read_depth())
-    both = (pos[..., 3] > 0) & (rebuilt[..., 3] > 0)
+    # where the two depth tests kept different surfaces (a curtain or an overlapping tile at a
+    # seam: the normals differ) the positions differ by construction; the error is measured
+    # where both kept the same one
+    same_surface = (normals == pipeline.targets.gbuffer.read_all("normal")).all(-1)
+    terrain_both = (pos[..., 3] > 0) & (rebuilt[..., 3] > 0)
+    both = terrain_both & same_surface
     metres = np.linalg.norm(rebuilt[..., :3] - pos[..., :3], axis=-1)[both]
     rel = metres / pos[..., 3][both]
     g_plain, g_compact = (plain_stages["geometry"] + plain_stages["compose"], c_stages["geometry"] + c_stages["compose"])
@@ -232,6 +239,7 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
                       "time_ratio": g_compact / g_plain, "max_error_m": float(metres.max()),
                       "max_relative_error": float(rel.max()), "median_relative_error": float(np.median(rel)),
                       "p999_relative_error": float(np.quantile(rel, 0.999)),
+                      "other_surface_pixels": float((terrain_both & ~same_surface).sum() / max(terrain_both.sum(), 1)),
                       "pixels_differing_gt2": float((np.abs(compact.image.astype(int) - plain.image) > 2).any(-1).mean())}
     return out
 
@@ -384,7 +392,8 @@ def _print(r: dict) -> None:
         g = v["gbuffer"]
         p(f"  compact G-buffer: {g['bytes_per_pixel']['compact']} vs {g['bytes_per_pixel']['original']} B/px, "
           f"geometry+compose x{g['time_ratio']:.2f}, max error {g['max_error_m']:.2f} m "
-          f"(relative median {g['median_relative_error']:.1e}, max {g['max_relative_error']:.1e})")
+          f"(relative median {g['median_relative_error']:.1e}, max {g['max_relative_error']:.1e}; "
+          f"{g['other_surface_pixels']:.3%} of pixels kept another surface)")
     s = r["summary"]
     p("\nsummary (time: median ratio; errors: means over views)")
     for a in s["ao"]:

@@ -164,6 +164,14 @@ class CompactGBuffer:
         data = self.fbo.read(attachment=-1, components=1, dtype="f4")
         return np.frombuffer(data, np.float32).reshape(self.size[1], self.size[0])[::-1].copy()
 
+    def read_all(self, name: str) -> np.ndarray:
+        """(H, W, comps) of a colour attachment, top row first (as ``GBuffer.read_all``)."""
+        index = [n for n, _, _ in COMPACT_LAYOUT].index(name)
+        _, comps, dtype = COMPACT_LAYOUT[index]
+        data = self.fbo.read(components=comps, attachment=index, dtype=dtype)
+        h, w = self.size[1], self.size[0]
+        return np.frombuffer(data, dtype=np.dtype(dtype.replace("f1", "u1"))).reshape(h, w, comps)[::-1].copy()
+
     def read_distance_code(self, x: int, y: int) -> int:
         gl_y = self.size[1] - y - 1
         data = self.fbo.read(viewport=(x, gl_y, 1, 1), components=1, attachment=2, dtype="u4")

@@ -94,8 +94,10 @@ def test_compact_gbuffer_reconstructs_the_rgba32f_positions(gl_ok, embedded_pipe
     camera = default_camera()
     plain = embedded_pipeline.render(camera, _settings())
     pos = embedded_pipeline.targets.gbuffer.read_all("position").astype(np.float64)
+    normals = embedded_pipeline.targets.gbuffer.read_all("normal")
     compact = embedded_pipeline.render(camera, _settings(compact_gbuffer=True))
     rebuilt = reconstruct_positions(camera, embedded_pipeline.targets.gbuffer.read_depth())
+    assert (embedded_pipeline.targets.gbuffer.read_all("normal") == normals).all(-1).mean() > 0.99
     both = (pos[..., 3] > 0) & (rebuilt[..., 3] > 0)
     assert both.mean() > 0.3 and np.array_equal(pos[..., 3] > 0, rebuilt[..., 3] > 0)
     rel = np.linalg.norm(rebuilt[..., :3] - pos[..., :3], axis=-1)[both] / pos[..., 3][both]
