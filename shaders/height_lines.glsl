@@ -57,8 +57,7 @@ highp float height_line_coverage(highp float h, highp float grad, highp float sp
 highp vec3 apply_height_lines(highp vec3 colour, highp vec3 pos_cws, highp vec3 normal, highp float dist) {
     // derivatives first: they need every pixel of the quad (no branch before them)
     highp vec3 pos_ws = pos_cws + camera.position.xyz;
-    highp float lat = 2.0 * atan(exp(pos_ws.y / 6378137.0)) - 1.5707963267948966;
-    highp float scale = cos(lat);  // world units -> true metres
+    highp float scale = 1.0 / cosh(pos_ws.y / 6378137.0);  // world units -> true metres: cos(lat) = 1 / cosh(y / R)
     highp float h = pos_ws.z * scale;
     highp float grad = length(vec2(dFdx(h), dFdy(h)));
     highp float footprint = max(length(dFdx(pos_cws.xy)), length(dFdy(pos_cws.xy))) * scale;

@@ -53,8 +53,10 @@ struct TileVertex {
     highp float is_curtain;    // 1.0 for curtain vertices, else 0.0
 };
 
-highp float tile_y_to_lat(highp float y) {
-    return 2.0 * (atan(exp(y * TILE_PI / TILE_ORIGIN_SHIFT)) - TILE_PI / 4.0);
+// 1 / cos(lat) at Web Mercator y: lat = gd(y pi / S) and sec(gd(x)) = cosh(x), so exp's few ulps
+// replace atan, exp and cos (llvmpipe: 3e-6 relative at 45 deg, 2e-5 at 85 deg; cosh 2-5e-7)
+highp float tile_sec_lat(highp float y) {
+    return cosh(y * TILE_PI / TILE_ORIGIN_SHIFT);
 }
 
 highp uint tile_height_raw(highp ivec2 texel) {
@@ -96,8 +98,7 @@ TileVertex tile_vertex(highp int vertex_id) {
     highp vec2 quad_size = (tile_bounds.zw - tile_bounds.xy) / n_quads;
     v.position.x = float(v.texel.x) * quad_size.x + tile_bounds.x;
     v.position.y = float(TILE_EDGE_VERTICES - 1 - v.texel.y) * quad_size.y + tile_bounds.y;
-    highp float lat = tile_y_to_lat(v.position.y + camera.position.y);
-    v.height_scale = 0.125 / cos(lat);
+    v.height_scale = 0.125 * tile_sec_lat(v.position.y + camera.position.y);
     v.position.z = float(tile_height_raw(v.texel)) * v.height_scale - camera.position.z;
 #if CURTAIN_MODE != 0
     if (curtain) {
