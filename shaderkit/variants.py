@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import math
 import os
 from dataclasses import dataclass
 
@@ -71,6 +72,7 @@ class VariantResolver:
         self.pp = preprocessor or Preprocessor([manifest.root])
         self.nodes: dict[tuple, tuple[str, ...]] = {}      # node -> axes still visible
         self.node_deps: dict[tuple, frozenset[str]] = {}   # files and probes of its scan
+        self.node_texts: dict[tuple, tuple] = {}          # node -> its scan's text (hash, -D lines)
         self.units: dict[tuple, Unit] = {}                # (path, target, assigned, decided) -> leaf
         self.by_file: dict[str, set] = {}                 # file or probe -> leaf keys
         self.children: dict[tuple, tuple] = {}            # (node, axis, value) -> child node
@@ -97,18 +99,33 @@ class VariantResolver:
     # target and the values of the axes it sees, so programs sharing a stage share its texts
     # and a manifest edit keeps every text whose inputs did not change.
     def stage_unit(self, program: Program, stage: str, target: str, key: VariantKey) -> Unit:
+        values = key.defines
+        node = self.stage_root(program, stage, target)
+        while visible := self.visible(node):
+            node = self._child(node, visible[0], values[visible[0]])
+        return self.leaf_unit(node)
+
+    def stage_root(self, program: Program, stage: str, target: str) -> tuple:
         path = self.manifest.stage_path(program, stage)
         names = tuple(a.name for a in program.axes if a.applies_to(target))
-        values = key.defines
-        node = (path, target, names, (), frozenset())
-        while True:
-            visible = self.nodes.get(node)
-            if visible is None or (not visible and _leaf(node) not in self.units):
-                self._scan(node)
-                visible = self.nodes[node]
-            if not visible:
-                return self.units[_leaf(node)]
-            node = self._child(node, visible[0], values[visible[0]])
+        return (path, target, names, (), frozenset())
+
+    def visible(self, node: tuple) -> tuple[str, ...]:
+        """The axes ``node``'s text still uses, in program order (scanned if not known): () at a leaf."""
+        visible = self.nodes.get(node)
+        if visible is None or (not visible and _leaf(node) not in self.units):
+            self._scan(node)
+            visible = self.nodes[node]
+        return visible
+
+    def node_text(self, node: tuple) -> tuple:
+        """``node``'s scan text as (hash, injected define lines), which fix its canonical text."""
+        if node not in self.node_texts:
+            self._scan(node)
+        return self.node_texts[node]
+
+    def leaf_unit(self, node: tuple) -> Unit:
+        return self.units[_leaf(node)]
 
     def _child(self, node: tuple, axis: str, value: int) -> tuple:
         """The node below ``node`` for axis = value; equivalent siblings share one subtree.
@@ -154,6 +171,7 @@ class VariantResolver:
         used = unit.used_identifiers
         visible = tuple(n for n in rest if n in used)
         self.nodes[node] = visible
+        self.node_texts[node] = (unit.text_hash, tuple(unit.define_lines.items()))
         self.node_deps[node] = frozenset(unit.files) | frozenset(unit.probes)
         leaf = _leaf(node)
         if visible:
@@ -192,6 +210,8 @@ class VariantResolver:
                     reasons.setdefault(self.describe(leaf), set()).add(self._rel(path))
         structural = paths - keep_axis_scans
         for node, deps in list(self.node_deps.items()):
+            if paths & deps:
+                self.node_texts.pop(node, None)
             if structural & deps:
                 del self.nodes[node], self.node_deps[node]
         if structural:  # links to dropped nodes are recomputed on the way down
@@ -227,28 +247,93 @@ class ProgramReport:
 
 
 def analyse_program(resolver: VariantResolver, program: Program, targets=None) -> ProgramReport:
-    """Counts and effective/dead axes of one program over its whole variant matrix."""
+    """Counts and effective/dead axes of one program over its whole variant matrix.
+
+    The matrix is not enumerated: its stages' trees are walked together (``_JointWalk``), so
+    the work follows the number of distinct stage texts (about one scan each), not of keys.
+    """
     targets = targets or resolver.manifest.targets
-    keys = resolver.all_keys(program)
+    key_count = math.prod(len(a.values) for a in program.axes)
     programs, texts, effective, per_target = set(), set(), set(), {}
     for target in targets:
-        builds = resolver.matrix(program, target, keys)
-        target_programs = {b.program_hash for b in builds}
-        programs |= {(target, h) for h in target_programs}
-        texts |= {(stage, u.canonical_hash) for b in builds for stage, u in b.units.items()}
-        per_target[target] = {"requested": len(builds), "unique": len(target_programs)}
-        by_key = {b.key: b.program_hash for b in builds}
-        for axis in program.axes:
-            if axis.name in effective:
-                continue
-            groups: dict = {}
-            for key, h in by_key.items():
-                rest = tuple(kv for kv in key.values if kv[0] != axis.name)
-                groups.setdefault(rest, set()).add(h)
-            if any(len(hs) > 1 for hs in groups.values()):
-                effective.add(axis.name)
+        walk = _JointWalk(resolver, program, target)
+        programs |= {(target, h) for h in walk.programs}
+        texts |= walk.texts
+        effective |= walk.effective
+        per_target[target] = {"requested": key_count, "unique": len(walk.programs)}
     names = [a.name for a in program.axes]
     return ProgramReport(
-        requested=len(keys) * len(targets), unique=len(programs), unique_texts=len(texts),
+        requested=key_count * len(targets), unique=len(programs), unique_texts=len(texts),
         effective=[n for n in names if n in effective], dead=[n for n in names if n not in effective],
         per_target=per_target)
+
+
+class _JointWalk:
+    """The key -> program hash function of a program on one target, as an ordered decision diagram.
+
+    A state is one tree node per stage.  It branches on the first axis (program order) that
+    any of its nodes sees; only the nodes that see it move.  A child node sees only axes after
+    the one just decided (checked), so every path decides axes in program order.  States are
+    known by their nodes' scan texts: a node's subtree follows from its text (deciding an axis
+    in the file gives what deciding it in the text would, as for the resolver's siblings), so
+    a state that several paths reach with equal texts is walked once.
+
+    Each state gets the number of its function in reduced form: a leaf's is its program hash's;
+    an inner state whose children all have one number takes it, else the numbers of
+    (axis, children's numbers) are shared.  Bottom up, a state's number is that of (first axis
+    its function depends on, its restrictions to each value): equal numbers iff equal functions.
+    Hence axis X is effective (two keys that differ only in X give different programs) iff some
+    state branching on X has children with different numbers:
+      - those children's functions differ at some values of the later axes; with the path to
+        the state and either value of X these make two such keys;
+      - two such keys walk one path to a state branching on X (without one they would end at
+        the same leaf); below it they agree on every axis but reach different programs.
+    """
+
+    def __init__(self, resolver: VariantResolver, program: Program, target: str):
+        self.resolver = resolver
+        self.stages = tuple(program.stages)
+        self.position = {a.name: k for k, a in enumerate(program.axes)}
+        self.values = {a.name: a.values for a in program.axes}
+        self.numbers: dict[tuple, int] = {}   # reduced function -> its number
+        self.states: dict[tuple, int] = {}    # state (its nodes' texts) -> its function's number
+        self.programs: set[str] = set()
+        self.texts: set[tuple[str, str]] = set()      # (stage, canonical hash)
+        self.effective: set[str] = set()
+        self.function_number(tuple(resolver.stage_root(program, stage, target) for stage in self.stages))
+
+    def function_number(self, state: tuple) -> int:
+        visible = [self.resolver.visible(node) for node in state]
+        identity = tuple((self.resolver.node_text(node), seen) for node, seen in zip(state, visible))
+        number = self.states.get(identity)
+        if number is not None:
+            return number
+        firsts = [seen[0] for seen in visible if seen]
+        if not firsts:
+            units = {stage: self.resolver.leaf_unit(node) for stage, node in zip(self.stages, state)}
+            reduced = ("program", program_hash(units))
+            self.programs.add(reduced[1])
+            self.texts |= {(stage, unit.canonical_hash) for stage, unit in units.items()}
+        else:
+            axis = min(firsts, key=self.position.__getitem__)
+            children = tuple(self.function_number(self._step(state, visible, axis, value))
+                             for value in self.values[axis])
+            if len(set(children)) == 1:  # the function does not depend on axis here
+                self.states[identity] = children[0]
+                return children[0]
+            self.effective.add(axis)
+            reduced = (axis, children)
+        number = self.states[identity] = self.numbers.setdefault(reduced, len(self.numbers))
+        return number
+
+    def _step(self, state: tuple, visible: list, axis: str, value: int) -> tuple:
+        child = []
+        for node, seen in zip(state, visible):
+            if seen and seen[0] == axis:
+                node = self.resolver._child(node, axis, value)
+                passed = [a for a in self.resolver.visible(node) if self.position[a] <= self.position[axis]]
+                if passed:  # scans keep every undecided branch, so a child sees no new axis
+                    raise RuntimeError(f"{self.resolver.describe(_leaf(node))} sees {passed[0]} after "
+                                       f"deciding {axis}: the joint walk needs axes in program order")
+            child.append(node)
+        return tuple(child)

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
+import math
 import os
+import tempfile
+from pathlib import Path
 
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from shaderkit.build import IncrementalBuilder, write_bundle
 from shaderkit.errors import PreprocessError
@@ -213,3 +218,130 @@ def test_code_only_edit_keeps_axis_scans_but_a_new_axis_use_does_not(project):
     report = builder.rebuild([project / "lib/leaf.glsl"])
     assert "main.frag@gl330[] (axis scan)" in report.re_resolved  # the tree is rebuilt
     assert len(report.programs) == 2 * 3 * 2  # MODE x FOG per target
+
+
+# -- analyse_program against its definition ---------------------------------------------
+
+def _report_by_keys(resolver, program, targets) -> dict:
+    """The report by definition: every key resolved; an axis is effective iff two keys that
+    differ only in it give different programs."""
+    names = [a.name for a in program.axes]
+    keys = resolver.all_keys(program)
+    programs, texts, effective, per_target = set(), set(), set(), {}
+    for target in targets:
+        hashes = {}
+        for key in keys:
+            build = resolver.resolve(key, target)
+            hashes[key.values] = build.program_hash
+            texts |= {(stage, unit.canonical_hash) for stage, unit in build.units.items()}
+        programs |= {(target, h) for h in hashes.values()}
+        per_target[target] = {"requested": len(keys), "unique": len(set(hashes.values()))}
+        for name in names:
+            others = {}
+            for values, h in hashes.items():
+                others.setdefault(tuple(kv for kv in values if kv[0] != name), set()).add(h)
+            if any(len(hs) > 1 for hs in others.values()):
+                effective.add(name)
+    return {"requested": len(keys) * len(targets), "unique": len(programs), "unique_texts": len(texts),
+            "effective": [n for n in names if n in effective],
+            "dead": [n for n in names if n not in effective], "per_target": per_target}
+
+
+TESTED = ("A", "B", "C")   # axes the sources test; DEAD is declared but never tested
+BODIES = ["float f{k};", "int i{k} = {axis};", "#define Q{k} {axis}", ""]
+
+
+@st.composite
+def projects(draw) -> dict:
+    """Random axis values (one axis may apply to gl330 only); files with nested conditionals
+    on their own subsets of the axes, which they use in code or only in conditions; two
+    programs with their own axis orders, stages that may share a file, and an include-once
+    file included from both stage files."""
+    gl_only = draw(st.sampled_from(TESTED + (None,)))
+
+    def test(axis):
+        v = draw(st.integers(0, 3))
+        text = draw(st.sampled_from([f"{axis} == {v}", f"{axis} > {v}", f"!{axis}", axis]))
+        return f"(defined({axis}) && {text})" if axis == gl_only else text  # es300: undefined
+
+    def condition(axes):
+        tests = [test(a) for a in draw(st.lists(st.sampled_from(axes), min_size=1, max_size=2))]
+        return draw(st.sampled_from([" || ", " && "])).join(tests)
+
+    def block(k, depth, axes, bodies):
+        if depth < 2 and draw(st.booleans()):
+            inner = [line for j in range(draw(st.integers(1, 2)))
+                     for line in block(f"{k}_{j}", depth + 1, axes, bodies)]
+        else:
+            inner = [draw(st.sampled_from(bodies)).format(k=k, axis=draw(st.sampled_from(axes)))]
+        lines = [f"#if {condition(axes)}", *inner]
+        if draw(st.booleans()):
+            lines += [f"#elif {condition(axes)}", f"float e{k};"]
+        if draw(st.booleans()):
+            lines += ["#else", f"float o{k};"]
+        return lines + ["#endif"]
+
+    def source(prefix, tail, bodies):
+        axes = draw(st.lists(st.sampled_from(TESTED), min_size=1, max_size=3, unique=True))
+        blocks = [line for k in range(draw(st.integers(1, 4)))
+                  for line in block(f"{prefix}{k}", 0, axes, bodies)]
+        return "\n".join(blocks + [tail]) + "\n"
+
+    stage_bodies = BODIES + ['#include "lib.glsl"']
+    files = {"s0.glsl": source("s0_", "void main() {}", stage_bodies),
+             "s1.glsl": source("s1_", "void main() {}", stage_bodies),
+             "lib.glsl": "#pragma once\n" + source("lib_", "float lib() { return 1.0; }", BODIES)}
+    manifest = []
+    for axis in TESTED + ("DEAD",):
+        values = draw(st.lists(st.integers(0, 3), min_size=1, max_size=3, unique=True))
+        manifest += [f"[axes.{axis}]", f"values = {values}"]
+        if axis == gl_only:
+            manifest.append('targets = ["gl330"]')
+    stage_file = st.sampled_from(["s0.glsl", "s1.glsl"])
+    for name, stages in (("p", ("vertex", "fragment")), ("q", ("fragment",))):
+        axes = draw(st.permutations(TESTED + ("DEAD",)))
+        manifest += [f"[programs.{name}]", *(f'{stage} = "{draw(stage_file)}"' for stage in stages),
+                     "axes = [" + ", ".join(f'"{a}"' for a in axes) + "]"]
+    files["programs.toml"] = "\n".join(manifest) + "\n"
+    return files
+
+
+@settings(max_examples=80, deadline=None, derandomize=True)
+@given(projects())
+def test_analysis_equals_the_report_by_keys(files):
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, text in files.items():
+            Path(tmp, name).write_text(text)
+        manifest = load_manifest(Path(tmp, "programs.toml"))
+        resolver = VariantResolver(manifest)  # shared by both programs, as in cli.py variants
+        for program in manifest.programs.values():
+            expected = _report_by_keys(VariantResolver(manifest), program, manifest.targets)
+            assert analyse_program(resolver, program).as_json() == expected, files
+
+
+PROJECT_MANIFEST = Path(__file__).resolve().parents[2] / "shaders" / "programs.toml"
+
+
+def test_compose_analysis_follows_the_tree_not_the_keys():
+    # compose's whole matrix has tens of thousands of distinct stage texts (minutes to scan);
+    # this slice (the other axes keep the files' defaults) has axes that matter only under
+    # CSM_ENABLED or SHADOW_RAYMARCH, which it leaves off: they multiply keys, not work
+    project = load_manifest(PROJECT_MANIFEST)
+    compose = project.programs["compose"]
+    kept = ("OVERLAY_MODE", "OVERLAY_POSTSHADING", "SHADOW_CASCADES", "HEIGHT_LINES", "CSM_FAR_FIX",
+            "CSM_HORIZON_FIX", "SHADOW_RAY_STEPS")
+    sliced = dataclasses.replace(compose, name="sliced",
+                                 axes=tuple(a for a in compose.axes if a.name in kept))
+    with_bias_fix = dataclasses.replace(sliced, name="with_bias_fix",
+                                        axes=sliced.axes + (project.axes["CSM_BIAS_FIX"],))
+    manifest = dataclasses.replace(project, programs={"sliced": sliced, "with_bias_fix": with_bias_fix})
+    scans = []
+    for program in (sliced, with_bias_fix):
+        resolver = VariantResolver(manifest)
+        report = analyse_program(resolver, program)
+        keys = math.prod(len(a.values) for a in program.axes)
+        assert report.effective == ["OVERLAY_MODE", "OVERLAY_POSTSHADING", "HEIGHT_LINES"]
+        assert len(resolver.log) * 20 < keys * len(manifest.targets)
+        scans.append(len(resolver.log))
+    assert scans[0] == scans[1]  # twice the keys, the same preprocess runs
+    assert report.as_json() == _report_by_keys(VariantResolver(manifest), with_bias_fix, manifest.targets)
