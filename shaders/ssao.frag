@@ -27,8 +27,8 @@
 // SSAO_HORIZON_REFINE 1 (method 1): around each slice's best step, two more levels of two
 // fetches (+-step/4, then +-step/8 about the better one): 4 more per direction. Why: behind a
 // sharp rim the tangent peaks at the rim and a step lands up to a whole step past it; on a
-// canyon with 45 deg rims 8 steps read the floor 0.044-0.049 too open
-// (tests/renderer/test_effects_hard_cases.py).
+// canyon with 84 deg walls 8 steps read the floor 0.044-0.049 too open on average, refined
+// 0.007-0.010 (tests/renderer/test_effects_hard_cases.py).
 // Both: faded from 50 km to 65 km towards ssao_falloff_to_value; sky gets that value.
 // SSAO_RESOLUTION 2: drawn into a half-size target (ssao_upsample.frag brings it back); only
 // the noise tiling depends on it.
