@@ -97,9 +97,13 @@ def test_compact_gbuffer_reconstructs_the_rgba32f_positions(gl_ok, embedded_pipe
     normals = embedded_pipeline.targets.gbuffer.read_all("normal")
     compact = embedded_pipeline.render(camera, _settings(compact_gbuffer=True))
     rebuilt = reconstruct_positions(camera, embedded_pipeline.targets.gbuffer.read_depth())
-    assert (embedded_pipeline.targets.gbuffer.read_all("normal") == normals).all(-1).mean() > 0.99
+    # where the depth tests kept different surfaces (ties at seams and curtains: the normals
+    # differ) the positions differ by construction; those are counted, the rest measured
+    same_surface = (embedded_pipeline.targets.gbuffer.read_all("normal") == normals).all(-1)
+    assert same_surface.mean() > 0.99
     both = (pos[..., 3] > 0) & (rebuilt[..., 3] > 0)
     assert both.mean() > 0.3 and np.array_equal(pos[..., 3] > 0, rebuilt[..., 3] > 0)
+    both &= same_surface
     rel = np.linalg.norm(rebuilt[..., :3] - pos[..., :3], axis=-1)[both] / pos[..., 3][both]
     assert rel.max() < 1e-4, rel.max()  # measured ~1e-6: interpolation order, not depth precision
     off = (np.abs(compact.image.astype(int) - plain.image) > 2).any(axis=-1)
