@@ -17,11 +17,11 @@
 // and heightfield_shadow.glsl); nothing changes with the sun above the horizon.
 // CSM_BIAS_FIX 1 (not the original): the PCF taps compare the map with the receiver's own plane
 // (its G-buffer normal, mapped to light space) evaluated at each tap's texel centre, instead of
-// one receiver depth for all nine taps, plus a constant bias of one light-space texel's slope
-// error; surfaces facing away from the sun (n.l <= 0) are shadowed (their local slope towards
+// one receiver depth for all nine taps, biased by half a texel of that plane's own rise plus one
+// texel of a 45 deg slope's (the mesh bends away from the plane at kinks); surfaces facing away from the sun (n.l <= 0) are shadowed (their local slope towards
 // the sun exceeds its elevation: the ground truth agrees). Why: on a plane lit at elevation e the
 // map depth changes by one texel / tan(e) per texel (57 at 1 deg), so the original's taps 1-1.4
-// texels away read the plane itself as an occluder: 46 % (5 deg) to 92 % (1 deg) of a flat plane
+// texels away read the plane itself as an occluder: 43 % (5 deg) to 84 % (1 deg) of a flat plane
 // reads shadowed (tests/renderer/test_effects_shadows.py).
 // Shadow maps: one sampler2D per cascade (compare mode off, depth in .r; the original avoided
 // texture arrays for WebGL), GL depth range [-1, 1] -> [0, 1].

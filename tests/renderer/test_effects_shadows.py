@@ -175,7 +175,7 @@ def test_plateau_shadow_ends_height_over_tan_elevation_north_of_its_edge(gl_ok, 
 
 # -- (b) acne on a flat plane at low sun -----------------------------------------------------------
 @pytest.mark.parametrize("method", [pytest.param("csm-original-bias", marks=pytest.mark.xfail(
-    reason="the original's bias (CSM_BIAS_FIX 0): 46 % (5 deg) to 92 % (1 deg) of the plane reads shadowed "
+    reason="the original's bias (CSM_BIAS_FIX 0): 43 % (5 deg) to 84 % (1 deg) of the plane reads shadowed "
            "(PCF term up to 6/9): the 3 x 3 PCF compares one receiver depth with texels 1-1.4 texels away, "
            "and on a plane tilted towards the light the map depth changes by texel / tan(e) per texel (57 "
            "texels at 1 deg), far beyond the distance-scaled bias", strict=True)), "csm", "raymarch"])
