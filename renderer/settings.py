@@ -73,7 +73,7 @@ class RenderSettings:
     csm: bool = False
     shadow_cascades: int = 4
     shadow_map_size: int = 4096
-    csm_far_fix: bool = False          # the original shadows everything beyond 100 km
+    csm_far_fix: bool = False          # the original fades to shadowed from 55 km, all shadowed beyond 100 km
     csm_horizon_fix: bool = False      # True: sun below the horizon shadows all (the original lets the map decide)
     csm_bias_fix: bool = False         # True: receiver-plane bias per PCF tap (the original: acne at a low sun)
     csm_skip_empty: bool = False       # draw only cascades that hold visible tiles

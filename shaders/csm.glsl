@@ -30,7 +30,7 @@
 // Uniforms: shadow_map_0 .. shadow_map_<SHADOW_CASCADES - 1> (sampler2D, D32F), plus the UBOs.
 // Defines read:
 //   SHADOW_CASCADES  int  default 4  1..4 (the UBO holds 4 matrices and 5 planes)
-//   CSM_FAR_FIX      int  default 0  0 the original (shadowed beyond the last plane), 1 lit there
+//   CSM_FAR_FIX      int  default 0  0 the original (fades to shadowed, shadowed beyond the last plane), 1 lit
 //   CSM_HORIZON_FIX  int  default 0  0 the original (the map decides), 1 sun below the horizon: shadowed
 //   CSM_BIAS_FIX     int  default 0  0 the original's bias, 1 receiver-plane bias per tap
 // Includes: ubo/camera_config.glsl, ubo/shared_config.glsl, ubo/shadow_config.glsl
