@@ -21,6 +21,7 @@ BENCHMARKS = {
     "hotreload": "benchmarks.hotreload_bench",
     "effects": "benchmarks.effects_bench",
     "scene": "benchmarks.scene_bench",
+    "shadowtruth": "benchmarks.shadow_truth_bench",
 }
 
 

@@ -17,8 +17,8 @@
 // and heightfield_shadow.glsl); nothing changes with the sun above the horizon.
 // CSM_BIAS_FIX 1 (not the original): the PCF taps compare the map with the receiver's own plane
 // (its G-buffer normal, mapped to light space) evaluated at each tap's texel centre, instead of
-// one receiver depth for all nine taps, biased by half a texel of that plane's own rise plus one
-// texel of a 45 deg slope's (the mesh bends away from the plane at kinks); surfaces facing away from the sun (n.l <= 0) are shadowed (their local slope towards
+// one receiver depth for all nine taps, biased by half a texel of that plane's own rise plus four
+// texels of a 45 deg slope's (the mesh bends away from the plane); surfaces facing away from the sun (n.l <= 0) are shadowed (their local slope towards
 // the sun exceeds its elevation: the ground truth agrees). Why: on a plane lit at elevation e the
 // map depth changes by one texel / tan(e) per texel (57 at 1 deg), so the original's taps 1-1.4
 // texels away read the plane itself as an occluder: 43 % (5 deg) to 84 % (1 deg) of a flat plane
@@ -128,12 +128,13 @@ highp float csm_shadow_term(highp vec3 pos_cws, highp vec3 normal, out int layer
     highp vec3 t2 = cross(normal, t1);
     highp vec3 plane_ls = cross(mat3(light) * t1, mat3(light) * t2);  // NDC scale 0.5 is uniform
     highp vec2 depth_slope = -plane_ls.xy / plane_ls.z;               // d depth / d uv
-    // what the plane cannot know: the mesh bends away from it within the taps (at a kink the
-    // interpolated normal lies between the faces': up to ~1 texel of a 45 deg slope's rise, the
-    // light box's depth per uv at slope 1 being s_z / s_xy), and half a texel of its own slope
+    // what the plane cannot know: the mesh bends away from it within the taps (the normal is
+    // interpolated between the vertices', the faces are flat): 4 texels of a 45 deg slope's rise
+    // (the light box's depth per uv at slope 1 is s_z / s_xy) and half a texel of its own slope.
+    // 4, not 1: 1 left twice the false shadows against the tiles' exact shadow (bench shadowtruth)
     highp float s_xy = length(vec3(light[0][0], light[1][0], light[2][0]));
     highp float s_z = length(vec3(light[0][2], light[1][2], light[2][2]));
-    highp float bias = (0.5 * length(depth_slope) + s_z / s_xy) * max(texel.x, texel.y) + 1e-6;
+    highp float bias = (0.5 * length(depth_slope) + 4.0 * s_z / s_xy) * max(texel.x, texel.y) + 1e-6;
     highp vec2 size = shadow.shadowmap_size;
     for (int x = -1; x <= 1; ++x) {
         for (int y = -1; y <= 1; ++y) {
