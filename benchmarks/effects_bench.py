@@ -147,7 +147,8 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
 
     lattice_step = 4 * max(1, size[0] // 640)
     base = RenderSettings(sun_light_dir=_light(30.0))
-    plain, _ = _median_frames(pipeline, camera, base, reps)
+    pipeline.render(camera, base)  # warm-up: the compact G-buffer's timing below renders it again
+    plain = pipeline.render(camera, base)
     pos = pipeline.targets.gbuffer.read_all("position").astype(np.float64)
     normals = pipeline.targets.gbuffer.read_all("normal")
     lattice = np.zeros(pos.shape[:2], bool)
