@@ -135,3 +135,15 @@ def analytic_dem(f, lat0: float, lon0: float, half_lon: float, half_lat: float, 
     heights = np.broadcast_to(f(x, y), (rows, cols)).astype(np.float32)
     return dem_from_arrays({"elevation": heights, "xmin": lon0 - half_lon, "xmax": lon0 + half_lon,
                             "ymin": lat0 - half_lat, "ymax": lat0 + half_lat}, name=name, crs="EPSG:4326")
+
+
+# the shadow methods the analytic-scene tests judge: the CSM with every named fix (render
+# --shadows fixed, at a 2048 map), and the ray march at a 1024 heightmap
+def _fixed_shadows():
+    from renderer.settings import SHADOW_SETUPS
+
+    return {"csm": {**SHADOW_SETUPS["fixed"], "shadow_map_size": 2048},
+            "raymarch": {**SHADOW_SETUPS["raymarch"], "heightmap_size": 1024}}
+
+
+SHADOW_METHODS = _fixed_shadows()

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 import pytest
 
-from .pipeline_support import analytic_dem, gl_ok, shared_cache  # noqa: F401
+from .pipeline_support import SHADOW_METHODS, analytic_dem, gl_ok, shared_cache  # noqa: F401
 
 LAT0, LON0 = 47.0, 11.0
 SIZE = (192, 108)
@@ -57,8 +57,7 @@ def _original_flat_param(name: str):
                         id=f"{name}-original")
 
 
-SHADOWS = {"csm": {"csm": True, "csm_far_fix": True, "csm_horizon_fix": True, "csm_bias_fix": True, "shadow_map_size": 2048},
-           "raymarch": {"raymarch_shadows": True, "heightmap_size": 1024}}
+SHADOWS = SHADOW_METHODS
 TOLERANCES = {
     "flat_ao_min": 0.99,            # the issue's bound; R8 rounding is 1/255
     "canyon_floor": 0.02,           # the issue's bound, horizon slices only (the kernel's (1-occ/N)^3 is another quantity)
@@ -340,9 +339,9 @@ _STEEP_CANYON = (
     "horizon slices march 8 steps (SSAO_KERNEL_SIZE 32 / 4 directions) of R/8 = 27 m; behind a sharp rim the "
     "tangent z/t peaks at the rim (a kink) and only a step past it is found, so the horizon comes out low: "
     "floor AO +0.01 to +0.09 over the ground truth (mean +0.044 to +0.049; centre line 0.74-0.77, truth 0.716, "
-    "closed form 0.707).  A numpy replica of the shader (within 1/255 of the unblurred render): mean +0.050 at "
-    "8 steps (+0.059 with 16 directions), +0.021 at 16, -0.002 at 64, and 64 steps x 16 directions +0.007 "
-    "(3.2 m pixels): the step count, not directions, blur or resolution")
+    "closed form 0.707).  A numpy replica of the shader (a diagnosis script, not kept; within 1/255 of the "
+    "unblurred render): mean +0.050 at 8 steps (+0.059 with 16 directions), +0.021 at 16, -0.002 at 64, and "
+    "64 steps x 16 directions +0.007 (3.2 m pixels): the step count, not directions, blur or resolution")
 
 
 class CanyonView(NamedTuple):
@@ -392,7 +391,8 @@ _STEEP_CANYON_REFINED = (
     "SSAO_HORIZON_REFINE finds the rims (floor mean +0.010 full / +0.007 half resolution, was +0.049 / +0.044; "
     "centre line 0.723 / 0.721, truth 0.716): what is left is the scatter of 4 noise-rotated directions, which "
     "the blur does not average out next to sharp walls (per pixel -0.019 .. +0.033 full, -0.021 .. +0.027 half); "
-    "a third refinement level (step / 16) moves the mean to +0.007 / +0.004 and leaves the scatter")
+    "a third refinement level (tried by hand, not kept: step / 16) moves the mean to +0.007 / +0.004 and leaves "
+    "the scatter")
 
 
 def _canyon_params():
@@ -414,8 +414,8 @@ def test_horizon_ao_on_a_canyon_floor_matches_truth_and_closed_form(gl_ok, canyo
     another azimuth: AO down to -0.06 within R of the left and right edges), so pixels whose ball
     leaves the frame along the canyon are left out; across it both rims are in view.  45 deg walls
     keep the tangent to the rim nearly flat along the wall, so 8 steps of R/8 come close (numpy
-    replica of the shader, 16 directions: +0.007 at 8 steps, 0.000 +- 0.001 at 64); sharp rims are
-    beyond 8 steps (``steep``, a strict xfail).  4 directions alone scatter by -0.015 to +0.028 per
+    replica of the shader, not kept, 16 directions: +0.007 at 8 steps, 0.000 +- 0.001 at 64);
+    sharp rims are beyond 8 steps (``steep``, a strict xfail).  4 directions alone scatter by -0.015 to +0.028 per
     pixel; the blur brings that to -0.004 to +0.012."""
     kw = _guarded(name)
     view = canyon_view(canyon)

@@ -23,12 +23,11 @@ import math
 import numpy as np
 import pytest
 
-from .pipeline_support import analytic_dem, gl_ok, shared_cache  # noqa: F401
+from .pipeline_support import SHADOW_METHODS, analytic_dem, gl_ok, shared_cache  # noqa: F401
 
 LAT0, LON0 = 47.0, 11.0
 SIZE = (192, 108)
-SHADOWS = {"csm": {"csm": True, "csm_far_fix": True, "csm_horizon_fix": True, "csm_bias_fix": True, "shadow_map_size": 2048},
-           "raymarch": {"raymarch_shadows": True, "heightmap_size": 1024}}
+SHADOWS = SHADOW_METHODS
 ORIGINAL_BIAS = {"csm-original-bias": {**SHADOWS["csm"], "csm_bias_fix": False}}
 PLATEAU_H, PLATEAU_HALF = 200.0, 200.0  # height, half-width of the flat top (north edge at y = 200 m)
 TOLERANCES = {
