@@ -62,16 +62,16 @@ SHADOW_RUNS = {
 
 
 def _scene():
-    from renderer.demtiles import DemTileSource
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     if AUSTRIA_DEM.exists():
-        from renderer.dem import read_geotiff
+        from shaderkit.renderer.terrain.dem import read_geotiff
 
         dem = read_geotiff(AUSTRIA_DEM)
         return "grossglockner", dem, DemTileSource(dem)
     print(f"bench aoshadow: {AUSTRIA_DEM} not found: using the embedded DEM", file=sys.stderr)
-    from renderer.dem import load_jacksboro
-    from renderer.presets import DEFAULT_PRESET
+    from shaderkit.renderer.scene.presets import DEFAULT_PRESET
+    from shaderkit.renderer.terrain.dem import load_jacksboro
 
     dem = load_jacksboro()
     return DEFAULT_PRESET, dem, DemTileSource(dem)
@@ -99,13 +99,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--reps", type=int, default=3, help="timed frames per configuration")
     args = parser.parse_args(argv)
-    from renderer import groundtruth as gt
-    from renderer.compact_gbuffer import BYTES_PER_PIXEL, reconstruct_positions
-    from renderer.gl_context import create_context
-    from renderer.pipeline import Pipeline
-    from renderer.presets import preset_camera
-    from renderer.settings import RenderSettings
-    from renderer.sun import light_direction
+    from shaderkit.renderer.gpu.compact_gbuffer import BYTES_PER_PIXEL, reconstruct_positions
+    from shaderkit.renderer.gpu.gl_context import create_context
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.reference import groundtruth as gt
+    from shaderkit.renderer.scene.presets import preset_camera
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.scene.sun import light_direction
 
     started = time.perf_counter()
     preset_name, dem, source = _scene()

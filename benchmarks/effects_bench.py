@@ -118,16 +118,16 @@ def masked_ssim(a: np.ndarray, b: np.ndarray, mask: np.ndarray, data_range: floa
 
 # -- one view -----------------------------------------------------------------------------------
 def _scenes(quick: bool):
-    from renderer.demtiles import DemTileSource
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     presets, sizes, elevations = QUICK if quick else (PRESETS, SIZES, ELEVATIONS)
     if AUSTRIA_DEM.exists():
-        from renderer.dem import read_geotiff
+        from shaderkit.renderer.terrain.dem import read_geotiff
 
         dem = read_geotiff(AUSTRIA_DEM)
     else:
-        from renderer.dem import load_jacksboro
-        from renderer.presets import DEFAULT_PRESET
+        from shaderkit.renderer.scene.presets import DEFAULT_PRESET
+        from shaderkit.renderer.terrain.dem import load_jacksboro
 
         print(f"bench effects: {AUSTRIA_DEM} not found: using the embedded DEM", file=sys.stderr)
         dem, presets = load_jacksboro(), (DEFAULT_PRESET,)
@@ -135,15 +135,15 @@ def _scenes(quick: bool):
 
 
 def _light(elevation: float) -> tuple:
-    from renderer.sun import light_direction
+    from shaderkit.renderer.scene.sun import light_direction
 
     return tuple(float(v) for v in light_direction(SUN_AZIMUTH, 90.0 - elevation)) + (0.0,)
 
 
 def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
-    from renderer import groundtruth as gt
-    from renderer.compact_gbuffer import BYTES_PER_PIXEL, reconstruct_positions
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.gpu.compact_gbuffer import BYTES_PER_PIXEL, reconstruct_positions
+    from shaderkit.renderer.reference import groundtruth as gt
+    from shaderkit.renderer.scene.settings import RenderSettings
 
     lattice_step = 4 * max(1, size[0] // 640)
     base = RenderSettings(sun_light_dir=_light(30.0))
@@ -340,10 +340,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="grossglockner, 640x360, elevations 5 and 30")
     parser.add_argument("--reps", type=int, default=3, help="timed frames per configuration (median)")
     args = parser.parse_args(argv)
-    from renderer.gl_context import create_context
-    from renderer.groundtruth import GroundTruthCache
-    from renderer.pipeline import Pipeline
-    from renderer.presets import preset_camera
+    from shaderkit.renderer.gpu.gl_context import create_context
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.reference.groundtruth import GroundTruthCache
+    from shaderkit.renderer.scene.presets import preset_camera
 
     started = time.perf_counter()
     dem, source, presets, sizes, elevations = _scenes(args.quick)

@@ -59,8 +59,8 @@ def probe_frag(k: int) -> str:
 # -- child processes -------------------------------------------------------------------------
 def serve_main(argv) -> None:
     """Server process: ``ROOT PUBLOG``; prints its port, serves until stdin closes."""
-    from server import ServerConfig, start_server
-    from server.revisions import RevisionStore
+    from shaderkit.server import ServerConfig, start_server
+    from shaderkit.server.revisions import RevisionStore
 
     root, publog = argv[0], argv[1]
     log = open(publog, "a", buffering=1)
@@ -132,7 +132,7 @@ def _summary(values: list[float]) -> dict:
 def _run_edits(url, mode, edits, first_k, writer, ctx, cache, frame_s) -> dict:
     import moderngl
 
-    from renderer.reload_client import HotReload, ReloadClient
+    from shaderkit.renderer.reload.client import HotReload, ReloadClient
 
     client = ReloadClient(url, mode=mode, interval=0.1, targets=("gl330",), name=f"bench-{mode}").start()
     hot = HotReload(client, cache)
@@ -185,8 +185,8 @@ def _run_edits(url, mode, edits, first_k, writer, ctx, cache, frame_s) -> dict:
 
 
 def latency(edits: int, frame_ms: float, mesa_cache: bool = False) -> dict:
-    from renderer.gl_context import create_context
-    from renderer.program_cache import ProgramCache
+    from shaderkit.renderer.gpu.gl_context import create_context
+    from shaderkit.renderer.gpu.program_cache import ProgramCache
 
     # Mesa's on-disk shader cache would turn a rerun's JIT into a cache hit: measure it cold
     if not mesa_cache:
@@ -284,8 +284,8 @@ async def _measure(base: str, blob_path: str, seconds: float, clients: int) -> d
 
 
 def throughput(seconds: float, clients: int) -> dict:
-    import cli
     from benchmarks.static_servers import Nginx, PythonHttpServer, StaticServerUnavailable
+    from shaderkit import cli
 
     out: dict = {"clients": clients, "seconds_each": seconds}
     with tempfile.TemporaryDirectory(prefix="shaderkit-bundle-") as tmp:

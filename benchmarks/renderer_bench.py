@@ -89,9 +89,9 @@ def _rmse(a, b) -> float:
 
 
 def bench_compile(ctx, source, camera) -> list[dict]:
-    from renderer.pipeline import DEFAULT_MANIFEST, Pipeline
-    from renderer.program_cache import ProgramCache
-    from renderer.settings import OVERLAY_NAMES, RenderSettings
+    from shaderkit.renderer.gpu.pipeline import DEFAULT_MANIFEST, Pipeline
+    from shaderkit.renderer.gpu.program_cache import ProgramCache
+    from shaderkit.renderer.scene.settings import OVERLAY_NAMES, RenderSettings
 
     pipeline = Pipeline(ctx, source, cache=ProgramCache(ctx, DEFAULT_MANIFEST), profile=True)
     rows = []
@@ -110,8 +110,8 @@ def bench_compile(ctx, source, camera) -> list[dict]:
 
 
 def bench_scene(ctx, source, camera, reps: int) -> dict:
-    from renderer.pipeline import Pipeline
-    from renderer.settings import OVERLAY_NAMES, RenderSettings
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.scene.settings import OVERLAY_NAMES, RenderSettings
 
     pipeline = Pipeline(ctx, source, profile=True)
     out = {"uber": [], "sort": [], "quality": []}
@@ -146,15 +146,15 @@ def bench_scene(ctx, source, camera, reps: int) -> dict:
 
 
 def _scenes():
-    from renderer.demtiles import DemTileSource
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     if AUSTRIA_DEM.exists():
-        from renderer.dem import read_geotiff
+        from shaderkit.renderer.terrain.dem import read_geotiff
 
         source = DemTileSource(read_geotiff(AUSTRIA_DEM))
         return [("grossglockner", source), ("karwendel", source)]
-    from renderer.dem import load_jacksboro
-    from renderer.presets import DEFAULT_PRESET
+    from shaderkit.renderer.scene.presets import DEFAULT_PRESET
+    from shaderkit.renderer.terrain.dem import load_jacksboro
 
     return [(DEFAULT_PRESET, DemTileSource(load_jacksboro()))]
 
@@ -193,8 +193,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     os.environ.setdefault("MESA_SHADER_CACHE_DISABLE", "true")  # before the driver loads
     os.environ.setdefault("MESA_GLSL_CACHE_DISABLE", "true")
-    from renderer.gl_context import create_context
-    from renderer.presets import preset_camera
+    from shaderkit.renderer.gpu.gl_context import create_context
+    from shaderkit.renderer.scene.presets import preset_camera
 
     ctx = create_context()
     scenes = _scenes()[:1] if args.quick else _scenes()

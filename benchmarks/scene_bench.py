@@ -34,7 +34,7 @@ def _median_s(fn, repeats: int) -> float:
 
 
 def measure_sun(n: int, repeats: int, seed: int = 0) -> dict:
-    from renderer.sun import delta_t_seconds, sun_position
+    from shaderkit.renderer.scene.sun import delta_t_seconds, sun_position
 
     t, lat, lon = random_cases(n, seed)
     when = np.asarray(t * 1e6, "datetime64[us]")
@@ -62,12 +62,12 @@ def measure_sun(n: int, repeats: int, seed: int = 0) -> dict:
 
 
 def measure_height_lines(frames: int, size=(480, 270)) -> dict:
-    from renderer.demtiles import DemTileSource
-    from renderer.dem import load_jacksboro
-    from renderer.gl_context import create_context
-    from renderer.pipeline import Pipeline
-    from renderer.presets import DEFAULT_PRESET, preset_camera
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.gpu.gl_context import create_context
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.scene.presets import DEFAULT_PRESET, preset_camera
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.terrain.dem import load_jacksboro
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     ctx = create_context()
     pipeline = Pipeline(ctx, DemTileSource(load_jacksboro()), profile=True)

@@ -37,10 +37,10 @@ METHODS = {"csm original": {"csm": True}, "csm all fixes": CSM_FIXES,
 
 
 def _view(pipeline, dem, source, preset: str, elevation: float) -> dict:
-    from renderer import groundtruth as gt
-    from renderer.geo import tile_bounds
-    from renderer.presets import preset_camera
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.reference import groundtruth as gt
+    from shaderkit.renderer.scene.presets import preset_camera
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.terrain.geo import tile_bounds
 
     camera = preset_camera(preset, SIZE)
     base = RenderSettings(sun_light_dir=_light(elevation))
@@ -91,10 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     if not AUSTRIA_DEM.exists():
         print(f"bench shadowtruth: needs {AUSTRIA_DEM}", file=sys.stderr)
         return 2
-    from renderer.dem import read_geotiff
-    from renderer.demtiles import DemTileSource
-    from renderer.gl_context import create_context
-    from renderer.pipeline import Pipeline
+    from shaderkit.renderer.gpu.gl_context import create_context
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.terrain.dem import read_geotiff
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     dem = read_geotiff(AUSTRIA_DEM)
     source = DemTileSource(dem)

@@ -33,7 +33,7 @@ def random_cases(n: int, seed: int = 0, t0: float = T_2000, t1: float = T_2051):
 
 def direction_error_deg(az_a, zen_a, az_b, zen_b) -> np.ndarray:
     """Angle between two sun directions (robust near 0, unlike arccos of a dot product)."""
-    from renderer.sun import light_direction
+    from shaderkit.renderer.scene.sun import light_direction
 
     a, b = light_direction(az_a, zen_a), light_direction(az_b, zen_b)
     cross = np.linalg.norm(np.cross(a, b), axis=-1)
@@ -62,7 +62,7 @@ def _best_rate(fn, n: int, repeats: int) -> float:
 def measure(n: int = 100_000, repeats: int = 3, seed: int = 0) -> dict:
     import pvlib
 
-    from renderer.sun import delta_t_seconds, refraction, spa_angles, suncalc_angles
+    from shaderkit.renderer.scene.sun import delta_t_seconds, refraction, spa_angles, suncalc_angles
 
     t, lat, lon = random_cases(n, seed)
     dt = delta_t_seconds(t)

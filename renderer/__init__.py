@@ -1,20 +1,13 @@
-"""renderer: the moderngl deferred terrain renderer.  This file imports nothing (no GL at import).
+"""shaderkit.renderer: the moderngl deferred terrain renderer.  Imports nothing (no GL at import).
 
-The data layer (pure numpy, no GL)::
+Layers, lowest first; a layer imports only those above it in this list::
 
-    GeoTIFF / NPZ (dem) --> DemTileSource (demtiles): lazy 65x65 Mercator tiles, LRU-cached
-    tile folder, HTTP server + disk cache (tilesource) ----+
-                                                            +--> TileData (height RGB, ortho, valid)
-    camera + presets --> select_tiles (selection) ---------+        |
-       (float64, camera-relative)    quadtree, frustum,              +--> albedo: ortho, else
-                                     front to back, stats            |    hypsometric tint
-                                                                     v
-                                                 GPU passes (gl*, passes*, pipeline*)
-                                                                     |
-    encoding (octahedral normals, hash colours, steepness)  <--------+ references for the shaders
-    picking (read-back distance codes -> world point, lat/lon/alt) <-+
+    errors      the renderer's errors (one hierarchy with the toolchain's)
+    terrain/    DEMs and tile sources -> TileData; numpy only, never moderngl
+    scene/      camera, presets, selection, sun, URL state, settings; CPU float64
+    gpu/        context, G-buffers, passes, program cache, uniforms, pipeline, profiler
+    reload/     hot-reload clients: served bundle -> programs in the ProgramCache
+    render      the render job: settings + scene -> PNG (contact_sheet: attribution, sheets)
 
-Modules: ``geo`` (Web Mercator, TMS), ``heights`` (tile encoding), ``dem``, ``demtiles``,
-``tilesource``, ``tiledata``, ``albedo``, ``camera``, ``presets``, ``selection``, ``encoding``,
-``picking``, ``errors``; ``sun`` (sun position) and ``urlstate`` (scene state in the URL).
+    reference/  ground truth and CPU models of the encodings (tests and benchmarks only)
 """

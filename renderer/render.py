@@ -13,10 +13,17 @@ import sys
 import time
 
 from shaderkit.errors import ShaderkitError, UsageError
-
-from .presets import DEFAULT_PRESET, preset, preset_camera, preset_names
-from .settings import (CURTAIN_MODES, HEIGHT_LINE_MODES, OVERLAY_NAMES, OVERLAYS, SHADOW_SETUPS, SSAO_SETUPS,
-                       RenderSettings, parse_overlay)
+from shaderkit.renderer.scene.presets import DEFAULT_PRESET, preset, preset_camera, preset_names
+from shaderkit.renderer.scene.settings import (
+    CURTAIN_MODES,
+    HEIGHT_LINE_MODES,
+    OVERLAY_NAMES,
+    OVERLAYS,
+    SHADOW_SETUPS,
+    SSAO_SETUPS,
+    RenderSettings,
+    parse_overlay,
+)
 
 MAX_SIDE = 8192
 DEFAULT_SIZE = (1280, 720)
@@ -86,7 +93,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _source(args):
-    from .tilesource import open_source
+    from shaderkit.renderer.terrain.tilesource import open_source
 
     if args.dem:
         return open_source(args.dem, ortho=args.ortho), False
@@ -96,7 +103,7 @@ def _source(args):
 
 
 def _camera(args, source, embedded: bool, size):
-    from .geo import lat_lon_alt_to_world
+    from shaderkit.renderer.terrain.geo import lat_lon_alt_to_world
 
     name = args.preset or (DEFAULT_PRESET if embedded else AUSTRIA_PRESET)
     spec = preset(name)  # UsageError listing the valid presets
@@ -112,7 +119,7 @@ def _camera(args, source, embedded: bool, size):
 def _sun(args, preset_name: str, camera):
     if not args.date:
         return None
-    from .sun import parse_time, sun_position
+    from shaderkit.renderer.scene.sun import parse_time, sun_position
 
     tz = args.tz
     when = parse_time(args.date, None) if re.search(r"(Z|[+-]\d\d:?\d\d)$", args.date.strip()) \
@@ -147,7 +154,7 @@ def build_scene(args, with_overlay: bool = True):
     if sun is not None:
         base = base.replace(sun_light_dir=sun)
     if getattr(args, "url", None):
-        from .render_url import apply_url
+        from shaderkit.renderer.scene.render_url import apply_url
 
         zone = args.tz or PRESET_ZONES.get(preset_name, "Europe/Vienna")
         camera, base, notes = apply_url(args.url, camera, base, zone)
@@ -188,8 +195,8 @@ def _write(args, source, overlays, images, kinds) -> None:
 
 def _watch(args, pipeline, ctx, camera, base, overlays, source) -> None:
     """Re-render on every revision the server publishes; the frame loop never waits on HTTP."""
-    from .reload_apply import HotReload
-    from .reload_client import ReloadClient
+    from shaderkit.renderer.reload.apply import HotReload
+    from shaderkit.renderer.reload.client import ReloadClient
 
     client = ReloadClient(args.watch, targets=(pipeline.cache.target,), name="render --watch").start()
     hot, rewrites = HotReload(client, pipeline.cache), 0
@@ -212,8 +219,8 @@ def _watch(args, pipeline, ctx, camera, base, overlays, source) -> None:
 
 
 def run(args) -> int:
-    from .gl_context import create_context
-    from .pipeline import Pipeline
+    from shaderkit.renderer.gpu.gl_context import create_context
+    from shaderkit.renderer.gpu.pipeline import Pipeline
 
     size = parse_size(args.size)
     overlays = list(OVERLAY_NAMES) if args.overlay == "all" else [parse_overlay(args.overlay)]

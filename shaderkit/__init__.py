@@ -10,7 +10,7 @@
 ``preprocess`` is the stable entry point; ``Preprocessor`` keeps a warm scan cache.
 """
 
-from .errors import ShaderkitError, ShaderSourceError, PreprocessError  # noqa: F401
+from .errors import PreprocessError, ShaderkitError, ShaderSourceError  # noqa: F401
 from .preprocess import Limits, Preprocessor, preprocess  # noqa: F401
 from .unit import Unit  # noqa: F401
 

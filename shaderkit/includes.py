@@ -6,8 +6,14 @@ import hashlib
 import os
 
 from . import memo
-from .errors import (IncludeCycleError, IncludeEscapeError, IncludeNotFoundError,
-                     LimitExceededError, PreprocessError, Site)
+from .errors import (
+    IncludeCycleError,
+    IncludeEscapeError,
+    IncludeNotFoundError,
+    LimitExceededError,
+    PreprocessError,
+    Site,
+)
 from .expr import Macro
 from .paths import display_path
 from .source import FileScan

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import re
 
+
 def occurrences(token: str, text: str) -> list[int]:
     """0-based starts of ``token`` in ``text``; identifiers match whole words only."""
     if re.fullmatch(r"\w+", token):

@@ -16,7 +16,7 @@ import re
 import stat as stat_mod
 from dataclasses import dataclass, field
 
-from .errors import PreprocessError, Site, SourceDecodeError, SourceReadError, LimitExceededError
+from .errors import LimitExceededError, PreprocessError, Site, SourceDecodeError, SourceReadError
 
 DEFAULT_MAX_FILE_BYTES = 4 * 1024 * 1024
 

@@ -36,22 +36,22 @@ def alpine_tiles() -> Path:
 
 @pytest.fixture(scope="session")
 def austria_dem(austria_dem_path):
-    from renderer.dem import read_geotiff
+    from shaderkit.renderer.terrain.dem import read_geotiff
 
     return read_geotiff(austria_dem_path)
 
 
 @pytest.fixture(scope="session")
 def austria_source(austria_dem):
-    from renderer.demtiles import DemTileSource
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     return DemTileSource(austria_dem)
 
 
 @pytest.fixture(scope="session")
 def jacksboro():
-    from renderer.dem import load_jacksboro
-    from renderer.errors import EmbeddedDemUnavailableError
+    from shaderkit.renderer.errors import EmbeddedDemUnavailableError
+    from shaderkit.renderer.terrain.dem import load_jacksboro
 
     try:
         return load_jacksboro()

@@ -90,8 +90,8 @@ def gl_ok(gl_context):
 
 @pytest.fixture(scope="session")
 def shared_cache(gl_context):
-    from renderer.pipeline import DEFAULT_MANIFEST
-    from renderer.program_cache import ProgramCache
+    from shaderkit.renderer.gpu.pipeline import DEFAULT_MANIFEST
+    from shaderkit.renderer.gpu.program_cache import ProgramCache
 
     cache = ProgramCache(gl_context, DEFAULT_MANIFEST)
     yield cache
@@ -100,14 +100,14 @@ def shared_cache(gl_context):
 
 @pytest.fixture(scope="session")
 def embedded_source(jacksboro):
-    from renderer.demtiles import DemTileSource
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     return DemTileSource(jacksboro)
 
 
 @pytest.fixture(scope="session")
 def embedded_pipeline(gl_context, shared_cache, embedded_source):
-    from renderer.pipeline import Pipeline
+    from shaderkit.renderer.gpu.pipeline import Pipeline
 
     pipeline = Pipeline(gl_context, embedded_source, cache=shared_cache)
     yield pipeline
@@ -115,7 +115,7 @@ def embedded_pipeline(gl_context, shared_cache, embedded_source):
 
 
 def default_camera(size=SMALL):
-    from renderer.presets import DEFAULT_PRESET, preset_camera
+    from shaderkit.renderer.scene.presets import DEFAULT_PRESET, preset_camera
 
     return preset_camera(DEFAULT_PRESET, size)
 
@@ -124,8 +124,8 @@ def analytic_dem(f, lat0: float, lon0: float, half_lon: float, half_lat: float, 
     """DEM over lon0 +- half_lon, lat0 +- half_lat of h = f(x, y), x, y local metres from (lat0, lon0)."""
     import math
 
-    from renderer.dem import dem_from_arrays
-    from renderer.geo import EARTH_RADIUS
+    from shaderkit.renderer.terrain.dem import dem_from_arrays
+    from shaderkit.renderer.terrain.geo import EARTH_RADIUS
 
     cols, rows = int(round(2 * half_lon / cell_deg)), int(round(2 * half_lat / cell_deg))
     lon = lon0 - half_lon + cell_deg * (np.arange(cols) + 0.5)
@@ -140,7 +140,7 @@ def analytic_dem(f, lat0: float, lon0: float, half_lon: float, half_lat: float, 
 # the shadow methods the analytic-scene tests judge: the CSM with every named fix (render
 # --shadows fixed, at a 2048 map), and the ray march at a 1024 heightmap
 def _fixed_shadows():
-    from renderer.settings import SHADOW_SETUPS
+    from shaderkit.renderer.scene.settings import SHADOW_SETUPS
 
     return {"csm": {**SHADOW_SETUPS["fixed"], "shadow_map_size": 2048},
             "raymarch": {**SHADOW_SETUPS["raymarch"], "heightmap_size": 1024}}

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from renderer.albedo import HYPSOMETRIC_STOPS, NODATA_GREY, hypsometric_tint, tile_albedo
-from renderer.geo import TileId
-from renderer.heights import encode_heights
-from renderer.tiledata import TileData
 from shaderkit.errors import UsageError
+from shaderkit.renderer.terrain.albedo import HYPSOMETRIC_STOPS, NODATA_GREY, hypsometric_tint, tile_albedo
+from shaderkit.renderer.terrain.geo import TileId
+from shaderkit.renderer.terrain.heights import encode_heights
+from shaderkit.renderer.terrain.tiledata import TileData
 
 
 def test_tint_hits_its_stops_and_interpolates():
@@ -30,7 +30,7 @@ def test_ortho_wins_over_tint():
 
 
 def test_tint_follows_the_terrain(austria_source):
-    from renderer.geo import tile_for_lonlat
+    from shaderkit.renderer.terrain.geo import tile_for_lonlat
 
     data = austria_source.fetch(tile_for_lonlat(12.6945, 47.0739, 10))
     albedo = tile_albedo(data)

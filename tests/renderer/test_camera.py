@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 
-from renderer.camera import Camera, perspective
-from renderer.geo import lat_lon_alt_to_world, world_to_lat_lon_alt
-from renderer.presets import PRESETS, preset_camera, preset_names
 from shaderkit.errors import UsageError
-from shaderkit.ubo_defs import CAMERA_CONFIG
+from shaderkit.renderer.scene.camera import Camera, perspective
+from shaderkit.renderer.scene.presets import PRESETS, preset_camera, preset_names
+from shaderkit.renderer.scene.ubo_blocks import CAMERA_CONFIG
+from shaderkit.renderer.terrain.geo import lat_lon_alt_to_world, world_to_lat_lon_alt
 
 ORIGINAL_PRESETS = {"grossglockner", "grossglockner_shadow", "grossglockner_topdown", "hochgrubach_spitze",
                     "karwendel", "schneeberg", "stephansdom", "stephansdom_closeup", "weichtalhaus", "wien"}

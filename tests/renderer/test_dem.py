@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from PIL import Image, TiffImagePlugin, TiffTags
 
-from renderer.dem import dem_from_arrays, open_dem, read_geotiff, read_npz
-from renderer.demtiles import DemTileSource, fill_nodata, native_zoom
-from renderer.errors import DemCrsError, DemFormatError, DemNotFoundError, NoDataTileError
-from renderer.geo import TileId, tile_for_lonlat, tile_lonlat_bounds
 from shaderkit.errors import ShaderkitError, SourceReadError
+from shaderkit.renderer.errors import DemCrsError, DemFormatError, DemNotFoundError, NoDataTileError
+from shaderkit.renderer.terrain.dem import dem_from_arrays, open_dem, read_geotiff, read_npz
+from shaderkit.renderer.terrain.demtiles import DemTileSource, fill_nodata, native_zoom
+from shaderkit.renderer.terrain.geo import TileId, tile_for_lonlat, tile_lonlat_bounds
 
 GLOCKNER = (12.694470292406267, 47.07386676653372)  # lon, lat; summit 3798 m
 
@@ -134,7 +134,7 @@ def test_native_zoom(austria_dem):
 # ---- the embedded default --------------------------------------------------------------------
 
 def test_jacksboro_keys_really_are_swapped():
-    from renderer.dem import jacksboro_path
+    from shaderkit.renderer.terrain.dem import jacksboro_path
 
     try:
         path = jacksboro_path()

@@ -1,6 +1,6 @@
 """AO and shadow methods on analytic scenes and their hard cases, and reverse-Z depth precision.
 
-Scenes are DEM rasters made from functions (renderer.dem.dem_from_arrays -> DemTileSource), so the
+Scenes are DEM rasters made from functions (terrain.dem.dem_from_arrays -> DemTileSource), so the
 whole pipeline runs on them; expectations come from the exact CPU ground truth on the same DEM
 (renderer/groundtruth.py, itself checked against closed forms in test_groundtruth.py) or from a
 closed form (a flat plane: AO 1, never shadowed; sun below the horizon: all shadowed; a long canyon's
@@ -115,8 +115,8 @@ def canyons_dem():
 
 @pytest.fixture(scope="module")
 def canyons(gl_context, shared_cache, canyons_dem):  # noqa: F811
-    from renderer.demtiles import DemTileSource
-    from renderer.pipeline import Pipeline
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     p = Pipeline(gl_context, DemTileSource(canyons_dem), cache=shared_cache)
     yield p
@@ -125,8 +125,8 @@ def canyons(gl_context, shared_cache, canyons_dem):  # noqa: F811
 
 @pytest.fixture(scope="module")
 def flat(gl_context, shared_cache, flat_dem):  # noqa: F811
-    from renderer.demtiles import DemTileSource
-    from renderer.pipeline import Pipeline
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     p = Pipeline(gl_context, DemTileSource(flat_dem), cache=shared_cache)
     yield p
@@ -135,8 +135,8 @@ def flat(gl_context, shared_cache, flat_dem):  # noqa: F811
 
 @pytest.fixture(scope="module")
 def relief(gl_context, shared_cache, relief_dem):  # noqa: F811
-    from renderer.demtiles import DemTileSource
-    from renderer.pipeline import Pipeline
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     p = Pipeline(gl_context, DemTileSource(relief_dem), cache=shared_cache)
     yield p
@@ -144,7 +144,7 @@ def relief(gl_context, shared_cache, relief_dem):  # noqa: F811
 
 
 def _world(x, y, alt):
-    from renderer.geo import EARTH_RADIUS, lat_lon_alt_to_world
+    from shaderkit.renderer.terrain.geo import EARTH_RADIUS, lat_lon_alt_to_world
 
     lat = LAT0 + math.degrees(y / EARTH_RADIUS)
     lon = LON0 + math.degrees(x / (EARTH_RADIUS * math.cos(math.radians(LAT0))))
@@ -154,7 +154,7 @@ def _world(x, y, alt):
 def _near_and_far_camera(size=SIZE):
     """0.7 m above the plane, pitched 15 deg down: the bottom row meets it ~1 m away; the top
     terrain row is ~180-250 world units away (the next one up is sky, 0.25 deg above the horizontal)."""
-    from renderer.camera import Camera
+    from shaderkit.renderer.scene.camera import Camera
 
     eye = _world(0.0, -100000.0, 500.7)
     target = _world(0.0, -100000.0 + 1000.0, 500.7 - 1000.0 * math.tan(math.radians(15.0)))
@@ -165,7 +165,7 @@ def _grazing_camera(aim_north_m: float, size=SIZE, row: int = 20):
     """0.7 m above the plane, 90 deg field of view, ``row``'s centre ray through the plane point
     ``aim_north_m`` north of the eye: the bottom row meets the plane ~1.04 world units away, ``row``
     (a few 1e-5 rad below the horizon) tens of km away and ~1.7 times as far at the frame's sides."""
-    from renderer.camera import Camera
+    from shaderkit.renderer.scene.camera import Camera
 
     fov = 90.0
     eye = _world(0.0, -100000.0, 500.7)
@@ -196,7 +196,7 @@ def near_and_far_camera(flat):
 def _far_camera(size=SIZE):
     """3 km above the plane, 10 deg field of view pitched 3.5 deg down: 20 km to the horizon,
     the 50-65 km band ~9 rows deep."""
-    from renderer.camera import Camera
+    from shaderkit.renderer.scene.camera import Camera
 
     eye = _world(0.0, -100000.0, 3500.0)
     target = _world(0.0, -99000.0, 3500.0 - 1000.0 * math.tan(math.radians(3.5)))
@@ -204,14 +204,14 @@ def _far_camera(size=SIZE):
 
 
 def _relief_camera(size=SIZE):
-    from renderer.camera import Camera
+    from shaderkit.renderer.scene.camera import Camera
 
     return Camera(_world(1500.0, -1200.0, 2200.0), _world(0.0, 700.0, 1000.0), size, 60.0)
 
 
 def _settings(elevation=30.0, azimuth=180.0, **kw):
-    from renderer.settings import RenderSettings
-    from renderer.sun import light_direction
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.scene.sun import light_direction
 
     light = tuple(float(v) for v in light_direction(azimuth, 90.0 - elevation)) + (0.0,)
     return RenderSettings(sun_light_dir=light, **kw)
@@ -255,7 +255,7 @@ def _shadow_term(pipeline, camera, settings, method_kw):
 
 # -- reverse-Z precision (numpy, float32 as the GPU does it) --------------------------------
 def _reverse_z_depth(d):
-    from renderer.compact_gbuffer import reverse_z_projection
+    from shaderkit.renderer.gpu.compact_gbuffer import reverse_z_projection
 
     proj = reverse_z_projection(60.0, 16 / 9, 1.0, 1e6)
     p22, p23 = np.float32(proj[2, 2]), np.float32(proj[2, 3])
@@ -357,9 +357,9 @@ class CanyonView(NamedTuple):
 def canyon_view(canyons):
     """Per canyon (computed once): the straight-down view, its positions and the floor's ground truth
     on the drawn tiles (all at one zoom, so the truth's surface is the one drawn)."""
-    from renderer import groundtruth as gt
-    from renderer.camera import Camera
-    from renderer.geo import EARTH_RADIUS
+    from shaderkit.renderer.reference import groundtruth as gt
+    from shaderkit.renderer.scene.camera import Camera
+    from shaderkit.renderer.terrain.geo import EARTH_RADIUS
 
     views = {}
 
@@ -438,7 +438,7 @@ def test_horizon_ao_on_a_canyon_floor_matches_truth_and_closed_form(gl_ok, canyo
 
 
 def _relief_truth(relief_dem, camera, pos, mask, **kw):
-    from renderer import groundtruth as gt
+    from shaderkit.renderer.reference import groundtruth as gt
 
     hf = gt.Heightfield.from_dem(relief_dem, LAT0, LON0, 4500.0, cell_m=5.0)
     world = pos[..., :3] + np.asarray(camera.position, dtype=np.float64)

@@ -2,7 +2,7 @@
 
 The shadow term is read per pixel with ``RenderSettings.shadow_readout`` (compose writes
 (term, term, 1) on terrain, 0 on the sky), so no case depends on the brightness contrast of the
-lit and the unlit render.  Scenes are DEM rasters made from functions (renderer.dem.dem_from_arrays
+lit and the unlit render.  Scenes are DEM rasters made from functions (terrain.dem.dem_from_arrays
 -> DemTileSource) and expectations are closed forms:
 
 - a plateau 200 m high with a flat top and 45 deg flanks, sun from the south at elevation e: the
@@ -53,8 +53,8 @@ def _plateau(x, y):
 
 
 def _pipeline(gl_context, cache, dem):
-    from renderer.demtiles import DemTileSource
-    from renderer.pipeline import Pipeline
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     return Pipeline(gl_context, DemTileSource(dem), cache=cache)
 
@@ -81,7 +81,7 @@ def plateau(gl_context, shared_cache):  # noqa: F811
 
 
 def _world(x, y, alt):
-    from renderer.geo import EARTH_RADIUS, lat_lon_alt_to_world
+    from shaderkit.renderer.terrain.geo import EARTH_RADIUS, lat_lon_alt_to_world
 
     lat = LAT0 + math.degrees(y / EARTH_RADIUS)
     lon = LON0 + math.degrees(x / (EARTH_RADIUS * math.cos(math.radians(LAT0))))
@@ -90,7 +90,7 @@ def _world(x, y, alt):
 
 def _local(world):
     """(..., 3) world -> local x, y metres from (LAT0, LON0) and altitude (inverse of _world)."""
-    from renderer.geo import EARTH_RADIUS, world_to_lat_lon_alt
+    from shaderkit.renderer.terrain.geo import EARTH_RADIUS, world_to_lat_lon_alt
 
     lat, lon, alt = np.moveaxis(world_to_lat_lon_alt(world), -1, 0)
     y = np.radians(lat - LAT0) * EARTH_RADIUS
@@ -99,14 +99,14 @@ def _local(world):
 
 
 def _camera(eye, target, fov=60.0):
-    from renderer.camera import Camera
+    from shaderkit.renderer.scene.camera import Camera
 
     return Camera(_world(*eye), _world(*target), SIZE, fov)
 
 
 def _settings(elevation, azimuth=180.0, **kw):
-    from renderer.settings import RenderSettings
-    from renderer.sun import light_direction
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.scene.sun import light_direction
 
     light = tuple(float(v) for v in light_direction(azimuth, 90.0 - elevation)) + (0.0,)
     return RenderSettings(sun_light_dir=light, shadow_readout=True, **kw)
@@ -125,7 +125,7 @@ def _ground_resolution(pipeline, method, camera, settings, mask, pos) -> float:
     if method == "raymarch":
         b = pipeline.heightmap.bounds
         return (b[2] - b[0]) / (settings.heightmap_size - 1)
-    from renderer.shadows import CASCADE_PLANES, shadow_config
+    from shaderkit.renderer.gpu.shadows import CASCADE_PLANES, shadow_config
 
     light = settings.sun_light_dir
     cfg = shadow_config(camera, light, settings.shadow_cascades, settings.shadow_map_size)
@@ -158,9 +158,7 @@ def test_plateau_shadow_ends_height_over_tan_elevation_north_of_its_edge(gl_ok, 
     wrong = strip & (shadowed != (y < end))
     miss = float(np.abs(y[wrong] - end).max()) if wrong.any() else 0.0
     res = _ground_resolution(plateau, method, camera, settings, strip, pos)
-    from renderer.geo import tile_width
-
-    from renderer.geo import tile_bounds
+    from shaderkit.renderer.terrain.geo import tile_bounds, tile_width
 
     wx, wy, _ = _world(0.0, edge, 1000.0)
     zoom = min(t.z for t in plateau.last_frame.tiles

@@ -5,10 +5,20 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from renderer.encoding import (STEEPNESS_COLOURS, angle_deg, fibonacci_sphere, hash_colour, id_hash,
-                               octahedral_decode, octahedral_decode_original, octahedral_encode,
-                               octahedral_encode_original, octahedral_encode_precise, steepness_bin,
-                               steepness_overlay)
+from shaderkit.renderer.reference.encoding import (
+    STEEPNESS_COLOURS,
+    angle_deg,
+    fibonacci_sphere,
+    hash_colour,
+    id_hash,
+    octahedral_decode,
+    octahedral_decode_original,
+    octahedral_encode,
+    octahedral_encode_original,
+    octahedral_encode_precise,
+    steepness_bin,
+    steepness_overlay,
+)
 
 S = 1 / np.sqrt(2)
 EPS = 1e-6

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from renderer import geo
-from renderer.geo import TileId
 from shaderkit.errors import UsageError
+from shaderkit.renderer.terrain import geo
+from shaderkit.renderer.terrain.geo import TileId
 
 O = 20037508.342789244
 

@@ -25,11 +25,19 @@ import math
 import numpy as np
 import pytest
 
-from renderer.camera import Camera
-from renderer.errors import UsageError
-from renderer.geo import tile_for_lonlat, tile_vertex_grid, world_to_lat_lon_alt
-from renderer.groundtruth import (GroundTruthCache, Heightfield, ambient_occlusion, cast_shadow, horizon_angles,
-                                  march_distances, per_pixel, ssao_radius)
+from shaderkit.renderer.errors import UsageError
+from shaderkit.renderer.reference.groundtruth import (
+    GroundTruthCache,
+    Heightfield,
+    ambient_occlusion,
+    cast_shadow,
+    horizon_angles,
+    march_distances,
+    per_pixel,
+    ssao_radius,
+)
+from shaderkit.renderer.scene.camera import Camera
+from shaderkit.renderer.terrain.geo import tile_for_lonlat, tile_vertex_grid, world_to_lat_lon_alt
 
 GROSSGLOCKNER = (47.07386676653372, 12.694470292406267)
 CANYON_TOLERANCE = 1e-6  # K = 64: quadrature error <= 6.4e-8 (H/W = 2), the walk is exact to ~1e-13

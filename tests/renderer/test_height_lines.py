@@ -25,7 +25,7 @@ M_PER_DEG_LON = 6378137.0 * math.pi / 180.0 * math.cos(math.radians(LAT0))
 
 
 def synthetic_dem():
-    from renderer.dem import DemRaster
+    from shaderkit.renderer.terrain.dem import DemRaster
 
     east = (np.arange(COLS) + 0.5) * CELL * M_PER_DEG_LON
     north = (ROWS / 2 - 0.5 - np.arange(ROWS))[:, None] * CELL * M_PER_DEG_LON / math.cos(math.radians(LAT0))
@@ -36,11 +36,11 @@ def synthetic_dem():
 
 @pytest.fixture(scope="module")
 def scene(gl_context, shared_cache):  # noqa: F811
-    from renderer.camera import Camera
-    from renderer.demtiles import DemTileSource
-    from renderer.geo import lat_lon_alt_to_world
-    from renderer.pipeline import Pipeline
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.scene.camera import Camera
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
+    from shaderkit.renderer.terrain.geo import lat_lon_alt_to_world
 
     pipeline = Pipeline(gl_context, DemTileSource(synthetic_dem()), cache=shared_cache)
     lon = LON0 + (SHORE_M + 500.0) / M_PER_DEG_LON
@@ -172,12 +172,12 @@ def test_flat_plane_on_a_contour_original_fills_a_band_true_variant_nothing(gl_c
     """477.5 m is 700.0-700.3 world units across this view (1 / cos(lat) per vertex): the
     original fills where z - 700 < 1.5 * its width (~0.12 units on flat ground), a band of
     the plane. As a major contour of an interval of 95.5 m, the true variant draws nothing."""
-    from renderer.camera import Camera
-    from renderer.dem import DemRaster
-    from renderer.demtiles import DemTileSource
-    from renderer.geo import lat_lon_alt_to_world
-    from renderer.pipeline import Pipeline
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.scene.camera import Camera
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.terrain.dem import DemRaster
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
+    from shaderkit.renderer.terrain.geo import lat_lon_alt_to_world
 
     dem = DemRaster(np.full((240, 260), 477.5, np.float32), LON0, LAT0 + 0.012, CELL, CELL, "flat")
     pipeline = Pipeline(gl_context, DemTileSource(dem), cache=shared_cache)
@@ -210,9 +210,9 @@ LATITUDES, SLOPES, DISTANCES = (0.0, 47.0, 70.0), (1, 5, 30, 60, 80), (100, 1000
 
 def plane_view(lat, slope_deg, dist, h0=PLANE_H0):
     """(DemRaster, Camera, metres per pixel) for the plane at (lat, 11 E) seen from ``dist``."""
-    from renderer.camera import Camera
-    from renderer.dem import DemRaster
-    from renderer.geo import height_scale, lat_lon_alt_to_world
+    from shaderkit.renderer.scene.camera import Camera
+    from shaderkit.renderer.terrain.dem import DemRaster
+    from shaderkit.renderer.terrain.geo import height_scale, lat_lon_alt_to_world
 
     fov = min(30.0, 2.0 * math.degrees(math.atan(2500.0 / dist)))  # heights stay in 0..8191 m
     half = dist * math.tan(math.radians(fov) / 2.0)
@@ -236,8 +236,8 @@ def plane_view(lat, slope_deg, dist, h0=PLANE_H0):
 
 
 def render_plane(gl_context, cache, lat, slope_deg, dist, settings_list, h0=PLANE_H0):
-    from renderer.demtiles import DemTileSource
-    from renderer.pipeline import Pipeline
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     dem, camera, metres_px = plane_view(lat, slope_deg, dist, h0)
     pipeline = Pipeline(gl_context, DemTileSource(dem), cache=cache)
@@ -280,7 +280,7 @@ def test_true_variant_width_on_planes_slopes_1_to_80_deg_100m_to_20km(gl_context
     1 deg plane at 100 m through a 10 deg fov, a few facets across the view, measures 1.52 px).
     The interval grows with distance and slope (100 m .. 4 km) so lines stay >= 12 px apart:
     closer than 6 px they fade out by design (100 m lines at 20 km on 80 deg would be 1.3 px apart)."""
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.scene.settings import RenderSettings
 
     worst = 0.0
     for lat in LATITUDES:
@@ -312,8 +312,8 @@ def test_original_width_varies_and_true_spacing_holds_at_0_47_70_deg(gl_context,
     centre, .. 7.6 px); beyond 19 km it draws
     nothing.  Spacing: the true variant's lines sit on multiples of 100 true metres (to 0.1 px)
     at 0, 47 and 70 deg, the original's on multiples of 100 world units = 100 cos(lat) m."""
-    from renderer.geo import height_scale
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.terrain.geo import height_scale
 
     base = RenderSettings(phong=False)
     widths_px, checked = [], 0

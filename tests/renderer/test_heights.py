@@ -5,10 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from renderer.errors import TileFormatError
-from renderer.heights import (MAX_HEIGHT, decode_heights, encode_heights, read_height_png, rgb_to_raw,
-                              write_height_png)
 from shaderkit.errors import UsageError
+from shaderkit.renderer.errors import TileFormatError
+from shaderkit.renderer.terrain.heights import (
+    MAX_HEIGHT,
+    decode_heights,
+    encode_heights,
+    read_height_png,
+    rgb_to_raw,
+    write_height_png,
+)
 
 
 def test_encoding_closed_form():

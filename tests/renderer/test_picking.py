@@ -7,12 +7,20 @@ import math
 import numpy as np
 import pytest
 
-from renderer.errors import DistanceRangeError
-from renderer.geo import lat_lon_alt_to_world
-from renderer.picking import (BEYOND_CODE, FLOAT32_BITS, ORIGINAL_LOG, ORIGINAL_MAX_DISTANCE, SKY_CODE, WIDE_LOG,
-                              LogDistanceCodec, pick)
-from renderer.presets import preset_camera
 from shaderkit.errors import UsageError
+from shaderkit.renderer.errors import DistanceRangeError
+from shaderkit.renderer.scene.picking import (
+    BEYOND_CODE,
+    FLOAT32_BITS,
+    ORIGINAL_LOG,
+    ORIGINAL_MAX_DISTANCE,
+    SKY_CODE,
+    WIDE_LOG,
+    LogDistanceCodec,
+    pick,
+)
+from shaderkit.renderer.scene.presets import preset_camera
+from shaderkit.renderer.terrain.geo import lat_lon_alt_to_world
 
 
 def test_original_formula():

@@ -5,11 +5,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from .pipeline_support import (SMALL, check_golden, default_camera, embedded_pipeline,  # noqa: F401
-                              embedded_source, gl_ok, shared_cache)
 
-from renderer.contact_sheet import contact_sheet
-from renderer.settings import OVERLAY_NAMES, RenderSettings
+from shaderkit.renderer.contact_sheet import contact_sheet
+from shaderkit.renderer.scene.settings import OVERLAY_NAMES, RenderSettings
+
+from .pipeline_support import (  # noqa: F401
+    SMALL,
+    check_golden,
+    default_camera,
+    embedded_pipeline,
+    embedded_source,
+    gl_ok,
+    shared_cache,
+)
 
 pytestmark = pytest.mark.usefixtures("gl_ok")
 
@@ -51,8 +59,8 @@ def test_default_scene_golden(embedded_pipeline):
 
 @pytest.mark.parametrize("preset_name", ["grossglockner", "karwendel"])
 def test_austria_presets_golden(gl_context, shared_cache, austria_source, preset_name):
-    from renderer.pipeline import Pipeline
-    from renderer.presets import preset_camera
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.scene.presets import preset_camera
 
     pipeline = Pipeline(gl_context, austria_source, cache=shared_cache)
     try:
@@ -76,7 +84,7 @@ def test_every_overlay_golden_contact_sheet(embedded_pipeline):
 
 
 def test_normal_modes_agree_on_smooth_terrain(embedded_pipeline):
-    from renderer.encoding import angle_deg, octahedral_decode
+    from shaderkit.renderer.reference.encoding import angle_deg, octahedral_decode
 
     camera = default_camera()
     normals = {}
@@ -106,7 +114,7 @@ def test_curtains_hang_below_the_tile_borders(embedded_pipeline):
 
 
 def test_ssao_and_shadow_targets_and_programs_only_when_enabled(gl_context, embedded_source):
-    from renderer.pipeline import Pipeline
+    from shaderkit.renderer.gpu.pipeline import Pipeline
 
     pipeline = Pipeline(gl_context, embedded_source)
     try:
@@ -130,13 +138,13 @@ class FlatSource:
     coverage = None
 
     def __init__(self, height_m: float):
-        from renderer.heights import encode_heights
+        from shaderkit.renderer.terrain.heights import encode_heights
 
         self.height_m = height_m
         self.rgb = encode_heights(np.full((65, 65), height_m))
 
     def fetch(self, tile):
-        from renderer.tiledata import TileData
+        from shaderkit.renderer.terrain.tiledata import TileData
 
         return TileData(tile, self.rgb)
 
@@ -149,7 +157,7 @@ class FlatSource:
 
 def _cpu_distance(camera, x, y, height_m):
     """Ray of pixel (x, y) against the surface z = h / cos(lat(y)) (fixed-point iteration)."""
-    from renderer.geo import height_scale, latitude_of_y
+    from shaderkit.renderer.terrain.geo import height_scale, latitude_of_y
 
     d = camera.ray_direction(camera.pixel_to_ndc(x + 0.5, y + 0.5))
     t = 0.0
@@ -160,14 +168,14 @@ def _cpu_distance(camera, x, y, height_m):
 
 
 def test_picking_reads_back_the_log_distance(gl_context):
-    from renderer.camera import Camera
-    from renderer.geo import lat_lon_alt_to_world
-    from renderer.picking import ORIGINAL_LOG
-    from renderer.pipeline import Pipeline
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.scene.camera import Camera
+    from shaderkit.renderer.scene.picking import ORIGINAL_LOG
+    from shaderkit.renderer.terrain.geo import lat_lon_alt_to_world
 
     camera = Camera(lat_lon_alt_to_world(47.0, 12.0, 1500.0), lat_lon_alt_to_world(46.97, 12.0, 500.0), SMALL)
     pipeline = Pipeline(gl_context, FlatSource(500.0))
-    step = 13.0 * 2.0 ** -24  # relative step of the float32-computed code (renderer.picking)
+    step = 13.0 * 2.0 ** -24  # relative step of the float32-computed code (scene.picking)
     try:
         pipeline.render(camera, RenderSettings())
         g = pipeline.targets.gbuffer
@@ -190,9 +198,9 @@ def test_picking_reads_back_the_log_distance(gl_context):
 def test_picking_with_the_unlimited_encoding_beyond_the_originals_range(gl_context):
     """The float32-bits variant reads back distances past e^13 = 442413 units, where the
     original's log32 code saturates (its picks there can only say 'beyond range')."""
-    from renderer.camera import Camera
-    from renderer.geo import lat_lon_alt_to_world
-    from renderer.pipeline import Pipeline
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.scene.camera import Camera
+    from shaderkit.renderer.terrain.geo import lat_lon_alt_to_world
 
     # a camera 20 km up, looking at the horizon: the far ground is well beyond 442 km
     camera = Camera(lat_lon_alt_to_world(47.0, 12.0, 20000.0), lat_lon_alt_to_world(43.5, 12.0, 500.0), SMALL)
@@ -237,15 +245,15 @@ class SparseFlatSource(FlatSource):
     """A tile folder that stops at zoom 9: deeper tiles are missing (empty), not absent terrain."""
 
     def fetch(self, tile):
-        from renderer.tiledata import TileData
+        from shaderkit.renderer.terrain.tiledata import TileData
 
         return TileData(tile, self.rgb if tile.z <= 9 else None)
 
 
 def test_missing_zooms_fall_back_to_the_nearest_stored_ancestor(gl_context):
-    from renderer.camera import Camera
-    from renderer.geo import lat_lon_alt_to_world
-    from renderer.pipeline import Pipeline
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.scene.camera import Camera
+    from shaderkit.renderer.terrain.geo import lat_lon_alt_to_world
 
     camera = Camera(lat_lon_alt_to_world(47.0, 12.0, 1500.0), lat_lon_alt_to_world(46.97, 12.0, 500.0), SMALL)
     hits = {}

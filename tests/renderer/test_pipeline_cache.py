@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from renderer.pipeline import DEFAULT_MANIFEST, Pipeline
-from renderer.program_cache import ProgramCache
-from renderer.settings import OVERLAY_NAMES, RenderSettings
 from shaderkit.programs import ManifestError
-from shaderkit.ubo_defs import TERRAIN_BLOCKS
+from shaderkit.renderer.gpu.pipeline import DEFAULT_MANIFEST, Pipeline
+from shaderkit.renderer.gpu.program_cache import ProgramCache
+from shaderkit.renderer.scene.settings import OVERLAY_NAMES, RenderSettings
+from shaderkit.renderer.scene.ubo_blocks import TERRAIN_BLOCKS
 
 from .pipeline_support import default_camera, embedded_source, gl_ok  # noqa: F401
 

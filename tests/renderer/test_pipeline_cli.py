@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from renderer.contact_sheet import EMBEDDED_ELEVATION, annotate, attribution_lines
-from renderer.render import cli_main, parse_size
-from renderer.settings import OVERLAYS, RenderSettings, parse_overlay
 from shaderkit.errors import UsageError
+from shaderkit.renderer.contact_sheet import EMBEDDED_ELEVATION, annotate, attribution_lines
+from shaderkit.renderer.render import cli_main, parse_size
+from shaderkit.renderer.scene.settings import OVERLAYS, RenderSettings, parse_overlay
 
 PROJECT = Path(__file__).resolve().parents[2]
 
@@ -77,7 +77,7 @@ def test_attribution_follows_the_data():
 
 def _run(args, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(PROJECT))
-    return subprocess.run([sys.executable, "-m", "renderer.render", *args], cwd=tmp_path, env=env,
+    return subprocess.run([sys.executable, "-m", "shaderkit.renderer.render", *args], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=120)
 
 
@@ -115,7 +115,7 @@ def test_render_overlay_all_writes_one_contact_sheet(tmp_path):
 def test_effect_setups_by_name(argv, expected):
     import argparse
 
-    from renderer.render import add_arguments, settings_from_args
+    from shaderkit.renderer.render import add_arguments, settings_from_args
 
     parser = argparse.ArgumentParser()
     add_arguments(parser)

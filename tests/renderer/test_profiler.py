@@ -10,7 +10,7 @@ from .pipeline_support import default_camera, embedded_source, gl_ok, shared_cac
 
 
 def test_timer_history_and_exponential_average():
-    from renderer.profiler import Timer
+    from shaderkit.renderer.gpu.profiler import Timer
 
     t = Timer("tiles", "GPU", history=240, weight=1 / 60)
     for i in range(300):
@@ -24,7 +24,7 @@ def test_timer_history_and_exponential_average():
 
 
 def test_original_timer_names_and_groups(gl_context):
-    from renderer.profiler import FrameProfiler
+    from shaderkit.renderer.gpu.profiler import FrameProfiler
 
     profiler = FrameProfiler(gl_context)
     groups = {n: t.group for n, t in profiler.timers.items()}
@@ -34,8 +34,13 @@ def test_original_timer_names_and_groups(gl_context):
 
 
 def test_profile_frames_on_this_renderer(gl_ok, shared_cache, embedded_source):  # noqa: F811
-    from renderer.profiler import FrameProfiler, is_software_renderer, profile_frames, profiled_pipeline
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.gpu.profiler import (
+        FrameProfiler,
+        is_software_renderer,
+        profile_frames,
+        profiled_pipeline,
+    )
+    from shaderkit.renderer.scene.settings import RenderSettings
 
     profiler = FrameProfiler(gl_ok)
     pipeline = profiled_pipeline(gl_ok, embedded_source, profiler, cache=shared_cache)
@@ -58,8 +63,8 @@ def test_profile_frames_on_this_renderer(gl_ok, shared_cache, embedded_source): 
 def test_gpu_query_path_double_buffered(gl_ok, shared_cache, embedded_source):  # noqa: F811
     """The timestamp banks, forced on where queries exist (llvmpipe has them, meaningless):
     each frame reads the previous frame's bank; the last is read after the run."""
-    from renderer.profiler import FrameProfiler, profile_frames, profiled_pipeline
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.gpu.profiler import FrameProfiler, profile_frames, profiled_pipeline
+    from shaderkit.renderer.scene.settings import RenderSettings
 
     profiler = FrameProfiler(gl_ok, gpu=True)
     pipeline = profiled_pipeline(gl_ok, embedded_source, profiler, cache=shared_cache)
@@ -82,8 +87,14 @@ def test_stage_timers_nest_in_the_totals_and_json_has_every_stage(gl_ok, shared_
     """Fallback (CPU) timers: per frame the GPU-group stages sum to gpu_total exactly, the
     CPU-only stages plus gpu_total fit inside cpu_total; with SSAO and shadows every stage of
     the original runs and the JSON summary names each with a full history."""
-    from renderer.profiler import GPU_TIMERS, TOTAL_TIMERS, FrameProfiler, profile_frames, profiled_pipeline
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.gpu.profiler import (
+        GPU_TIMERS,
+        TOTAL_TIMERS,
+        FrameProfiler,
+        profile_frames,
+        profiled_pipeline,
+    )
+    from shaderkit.renderer.scene.settings import RenderSettings
 
     profiler = FrameProfiler(gl_ok, gpu=False)
     pipeline = profiled_pipeline(gl_ok, embedded_source, profiler, cache=shared_cache)
@@ -107,7 +118,7 @@ def test_stage_timers_nest_in_the_totals_and_json_has_every_stage(gl_ok, shared_
 
 
 def test_cli_table_json_and_chart(tmp_path, capsys, jacksboro):  # noqa: F811
-    from renderer.profiler import cli_main
+    from shaderkit.renderer.gpu.profiler import cli_main
 
     chart = tmp_path / "profile.png"
     rc = cli_main(["--size", "96x54", "--frames", "3", "--json", "--out", str(chart)])
@@ -123,7 +134,7 @@ def test_cli_table_json_and_chart(tmp_path, capsys, jacksboro):  # noqa: F811
 
 @pytest.mark.parametrize("argv", [["--frames", "0"], ["--overlay", "all"], ["--size", "nope"]])
 def test_cli_usage_errors(argv, capsys, tmp_path):
-    from renderer.profiler import cli_main
+    from shaderkit.renderer.gpu.profiler import cli_main
 
     assert cli_main(argv + ["--out", str(tmp_path / "p.png")]) == 2
     assert "error:" in capsys.readouterr().err

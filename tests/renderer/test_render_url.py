@@ -12,28 +12,28 @@ DEFAULT_CONFIG = "AAABEHjas__AAAb26PQFKP2ocrkDkN6PRsOAPS79D_DTcP0_ILQDB6q4gwOqeX
 
 
 def _config_query(**changes) -> str:
-    from renderer.urlstate import default_config, encode_config
+    from shaderkit.renderer.scene.urlstate import default_config, encode_config
 
     return "config=" + encode_config({**default_config(), **changes})
 
 
 def test_points_make_a_free_camera_at_true_metres():
-    from renderer.render_url import apply_url
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.scene.render_url import apply_url
+    from shaderkit.renderer.scene.settings import RenderSettings
 
     camera, settings, _ = apply_url("https://x/?campos=36.55_-84.3_4000.00&lookat=36.6_-84.2_600",
                                     default_camera(), RenderSettings(), "America/New_York")
     lat, lon, alt = camera.lat_lon_alt()
     assert (lat, lon, alt) == pytest.approx((36.55, -84.3, 4000.0), abs=1e-6)
     assert camera.viewport == default_camera().viewport
-    from renderer.geo import lat_lon_alt_to_world
+    from shaderkit.renderer.terrain.geo import lat_lon_alt_to_world
     target = lat_lon_alt_to_world(36.6, -84.2, 600.0)
     assert np.allclose(camera.target, target)
 
 
 def test_campos_alone_keeps_the_view_direction():
-    from renderer.render_url import apply_url
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.scene.render_url import apply_url
+    from shaderkit.renderer.scene.settings import RenderSettings
 
     before = default_camera()
     camera, _, _ = apply_url("campos=36.55_-84.3_4000", before, RenderSettings(), "UTC")
@@ -41,8 +41,8 @@ def test_campos_alone_keeps_the_view_direction():
 
 
 def test_config_fields_become_settings_and_ubo_values():
-    from renderer.render_url import apply_url
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.scene.render_url import apply_url
+    from shaderkit.renderer.scene.settings import RenderSettings
 
     query = _config_query(ssao_enabled=1, overlay_mode=101, phong_enabled=1, height_lines_enabled=1,
                           ssao_falloff_to_value=0.25, amb_light=(1.0, 0.5, 0.5, 0.25))
@@ -56,9 +56,9 @@ def test_config_fields_become_settings_and_ubo_values():
 
 
 def test_date_sets_the_sun_in_the_scene_zone_and_quality():
-    from renderer.render_url import apply_url
-    from renderer.settings import RenderSettings
-    from renderer.sun import sun_position
+    from shaderkit.renderer.scene.render_url import apply_url
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.scene.sun import sun_position
 
     camera = default_camera()
     _, settings, notes = apply_url("date=2023-06-20T18%3A00%3A00&quality=2", camera, RenderSettings(),
@@ -75,9 +75,9 @@ def test_date_sets_the_sun_in_the_scene_zone_and_quality():
     ("quality=100", "quality"),
 ])
 def test_malformed_urls_are_usage_errors(query, key):
-    from renderer.render_url import apply_url
-    from renderer.settings import RenderSettings
-    from renderer.urlstate import UrlStateError
+    from shaderkit.renderer.scene.render_url import apply_url
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.scene.urlstate import UrlStateError
 
     with pytest.raises(UrlStateError) as err:
         apply_url(query, default_camera(), RenderSettings(), "UTC")
@@ -85,7 +85,7 @@ def test_malformed_urls_are_usage_errors(query, key):
 
 
 def test_render_cli_bad_url_exits_2(tmp_path, capsys, jacksboro):
-    from renderer.render import cli_main
+    from shaderkit.renderer.render import cli_main
 
     out = tmp_path / "x.png"
     assert cli_main(["--size", "32x18", "--url", "campos=1_2", "--out", str(out)]) == 2
@@ -95,7 +95,7 @@ def test_render_cli_bad_url_exits_2(tmp_path, capsys, jacksboro):
 
 
 def _render(tmp_path, name, *extra) -> np.ndarray:
-    from renderer.render import cli_main
+    from shaderkit.renderer.render import cli_main
 
     out = tmp_path / f"{name}.png"
     assert cli_main(["--size", "96x54", "--out", str(out), "--attribution", " ", *extra]) == 0
@@ -120,7 +120,7 @@ def test_date_reaches_shared_config(jacksboro):
     """--date lands in shared_config.sun_light_dir (what the shaders read)."""
     import argparse
 
-    from renderer.render import add_arguments, build_scene
+    from shaderkit.renderer.render import add_arguments, build_scene
 
     parser = argparse.ArgumentParser()
     add_arguments(parser)

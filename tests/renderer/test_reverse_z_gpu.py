@@ -99,13 +99,13 @@ class Target:
     """RGBA32F colour + D32F depth of one size (a moderngl depth texture re-specified as 32F)."""
 
     def __init__(self, ctx, size):
-        from renderer.gbuffer import _screen_texture
-        from renderer.gl_context import RawGL
+        from shaderkit.renderer.gpu.gl_context import screen_texture
+        from shaderkit.renderer.gpu.gl_context import RawGL
 
         self.ctx, self.size = ctx, size
         self.gl = RawGL(ctx)
-        self.colour = _screen_texture(ctx.texture(size, 4, dtype="f4"))
-        self.depth = _screen_texture(self.gl.depth32f_texture(size))
+        self.colour = screen_texture(ctx.texture(size, 4, dtype="f4"))
+        self.depth = screen_texture(self.gl.depth32f_texture(size))
         assert self.gl.texture_format(self.depth).internal_format == "DEPTH_COMPONENT32F"
         self.fbo = ctx.framebuffer([self.colour], self.depth)
 
@@ -119,7 +119,7 @@ class Target:
         return np.frombuffer(self.fbo.read(attachment=-1, components=1, dtype="f4"), np.float32).reshape(h, w).copy()
 
     def release(self) -> None:
-        from renderer.gl_context import park_framebuffer
+        from shaderkit.renderer.gpu.gl_context import park_framebuffer
 
         park_framebuffer(self.ctx)
         self.fbo.release()
@@ -128,7 +128,7 @@ class Target:
 
 
 def _camera_ubo(ctx, cfg):
-    from shaderkit.ubo_defs import CAMERA_CONFIG
+    from shaderkit.renderer.scene.ubo_blocks import CAMERA_CONFIG
 
     ubo = ctx.buffer(CAMERA_CONFIG.pack(cfg))
     ubo.bind_to_uniform_block(CAMERA_CONFIG.binding)
@@ -139,7 +139,7 @@ def _draw_points(ctx, prog, target, cfg, position, pixel, ids, *, reverse: bool,
     """One draw call of POINTS into ``target`` in the geometry pass's depth state."""
     import moderngl
 
-    from renderer.compact_gbuffer import DepthGL
+    from shaderkit.renderer.gpu.compact_gbuffer import DepthGL
 
     data = np.zeros((len(position), 6), np.float32)
     data[:, 0:3], data[:, 3:5], data[:, 5] = position, pixel, ids
@@ -181,7 +181,7 @@ def _pixel_ndc(size):
 
 
 def _camera(kind: str, size, near: float):
-    from renderer.camera import Camera
+    from shaderkit.renderer.scene.camera import Camera
 
     if kind == "down":  # looking straight down: the view rotation is the identity
         return Camera((0.0, 0.0, 5000.0), (0.0, 0.0, 0.0), size, 60.0, near=near, far=1e6)
@@ -257,7 +257,7 @@ def _reconstruct(ctx, prog, depth_texture, cfg, size) -> np.ndarray:
 def recon(request, gl_context, programs):
     """Draw 230,400 points at view depths 10 m .. 400 km (geometric, one per pixel, shuffled over
     the screen) in the geometry pass's state, reconstruct with gbuffer_position.glsl, measure."""
-    from renderer.compact_gbuffer import reconstruct_positions, reverse_z_camera_config
+    from shaderkit.renderer.gpu.compact_gbuffer import reconstruct_positions, reverse_z_camera_config
 
     kind, near, far = request.param
     ctx = gl_context
@@ -371,7 +371,7 @@ def test_gpu_reverse_z_reconstruction_10_m_to_400_km(gl_ok, recon):
     depth_u, xyz_u = BUDGET[m["case"]]
     assert m["end"].max() <= depth_u * U, (m["end"].max(), m["end"].max() / U)
     assert m["end_xyz"].max() <= xyz_u * U, (m["end_xyz"].max(), m["end_xyz"].max() / U)
-    # renderer.compact_gbuffer.reconstruct_positions (float64) agrees with the shader
+    # gpu.compact_gbuffer.reconstruct_positions (float64) agrees with the shader
     assert m["cpu_mirror"].max() <= xyz_u * U, m["cpu_mirror"].max()
 
 
@@ -436,7 +436,7 @@ def test_gpu_reverse_z_end_to_end_meets_1e_7(gl_ok, request, recon):
 def _pairs(camera, rng):
     """(near, far) camera-relative float32 positions: random directions in the view frustum,
     distances log-uniform in 10 m .. 100 km, far = 1.0001 x near along the same ray."""
-    from renderer.compact_gbuffer import reverse_z_projection
+    from shaderkit.renderer.gpu.compact_gbuffer import reverse_z_projection
 
     proj = reverse_z_projection(camera.fov_deg, camera.aspect, camera.near, camera.far)
     dist = np.exp(rng.uniform(math.log(10.0), math.log(100000.0), PAIRS))
@@ -459,7 +459,7 @@ ORDER_CASES = {
 
 
 def _misordered(ctx, prog, camera, near_pt, far_pt, case):
-    from renderer.compact_gbuffer import reverse_z_camera_config
+    from shaderkit.renderer.gpu.compact_gbuffer import reverse_z_camera_config
 
     reverse, clip_control, far = ORDER_CASES[case]
     cfg = reverse_z_camera_config(camera, far) if reverse else camera.camera_config()

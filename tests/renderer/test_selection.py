@@ -7,12 +7,18 @@ import math
 import numpy as np
 import pytest
 
-from renderer.camera import Camera
-from renderer.geo import TileId, tile_bounds, tile_width
-from renderer.presets import preset_camera
-from renderer.selection import (DEFAULT_HEIGHT_RANGE, TRIANGLES_PER_TILE, box_distance, box_in_frustum,
-                                select_tiles, tile_aabb)
 from shaderkit.errors import UsageError
+from shaderkit.renderer.scene.camera import Camera
+from shaderkit.renderer.scene.presets import preset_camera
+from shaderkit.renderer.scene.selection import (
+    DEFAULT_HEIGHT_RANGE,
+    TRIANGLES_PER_TILE,
+    box_distance,
+    box_in_frustum,
+    select_tiles,
+    tile_aabb,
+)
+from shaderkit.renderer.terrain.geo import TileId, tile_bounds, tile_width
 
 
 def naive_selection(camera: Camera, quality: float, max_zoom: int, height_range=None, coverage=None):

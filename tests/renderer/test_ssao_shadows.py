@@ -25,7 +25,7 @@ SSAO_VARIANTS = {
 
 
 def _settings(**kw):
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.scene.settings import RenderSettings
 
     return RenderSettings(**kw)
 
@@ -49,7 +49,7 @@ def test_ssao_variants_stay_in_range_and_leave_the_sky_alone(gl_ok, embedded_pip
 
 
 def _top_down_camera():
-    from renderer.camera import Camera
+    from shaderkit.renderer.scene.camera import Camera
 
     eye = np.asarray(default_camera().position, dtype=np.float64) + (9000.0, 13000.0, 2500.0)
     return Camera(eye, eye + (0.0, 1.0, -1000.0), SMALL, 60.0)
@@ -67,7 +67,7 @@ def test_cascade_skipping_draws_fewer_cascades_top_down(gl_ok, embedded_pipeline
 def test_far_fix_changes_only_pixels_beyond_the_last_cascades_fade_start(gl_ok, embedded_pipeline):
     """The original fades the term to shadowed from the last cascade's middle (55 km view depth)
     to its far plane (100 km) and shadows all beyond; the fix fades to lit and lights beyond."""
-    from renderer.camera import Camera
+    from shaderkit.renderer.scene.camera import Camera
 
     target = np.asarray(default_camera().target, dtype=np.float64)
     eye = target + (-70000.0, -70000.0, 9000.0)  # the DEM spans ~40 km: its far half lies past 100 km
@@ -78,7 +78,7 @@ def test_far_fix_changes_only_pixels_beyond_the_last_cascades_fade_start(gl_ok, 
     fixed = embedded_pipeline.render(camera, base.replace(csm_far_fix=True))
     depth = -(pos[..., :3].astype(np.float64) @ camera.view_rotation()[:3, :3].T)[..., 2]
     changed = (original.image != fixed.image).any(axis=-1)
-    from renderer.shadows import CASCADE_PLANES
+    from shaderkit.renderer.gpu.shadows import CASCADE_PLANES
 
     fade_start = (CASCADE_PLANES[3] + CASCADE_PLANES[4]) / 2.0
     terrain = pos[..., 3] > 0
@@ -89,7 +89,7 @@ def test_far_fix_changes_only_pixels_beyond_the_last_cascades_fade_start(gl_ok, 
 
 
 def test_compact_gbuffer_reconstructs_the_rgba32f_positions(gl_ok, embedded_pipeline):
-    from renderer.compact_gbuffer import reconstruct_positions
+    from shaderkit.renderer.gpu.compact_gbuffer import reconstruct_positions
 
     camera = default_camera()
     plain = embedded_pipeline.render(camera, _settings())
@@ -112,7 +112,7 @@ def test_compact_gbuffer_reconstructs_the_rgba32f_positions(gl_ok, embedded_pipe
 
 def test_reverse_z_float_depth_precision_10_m_to_400_km():
     """float32 GPU arithmetic simulated: relative distance error per decade stays below 2e-7."""
-    from renderer.compact_gbuffer import reverse_z_projection
+    from shaderkit.renderer.gpu.compact_gbuffer import reverse_z_projection
 
     proj = reverse_z_projection(60.0, 16 / 9, 1.0, 1e6).astype(np.float32)
     rng = np.random.default_rng(3)
@@ -127,8 +127,8 @@ def test_reverse_z_float_depth_precision_10_m_to_400_km():
 
 
 def test_raymarched_shadows_agree_with_the_ground_truth(gl_ok, embedded_pipeline, jacksboro):
-    gt = pytest.importorskip("renderer.groundtruth")
-    from renderer.sun import light_direction  # noqa: F401  (the convention of LOW_SUN)
+    gt = pytest.importorskip("shaderkit.renderer.reference.groundtruth")
+    from shaderkit.renderer.scene.sun import light_direction  # noqa: F401  (the convention of LOW_SUN)
 
     camera = default_camera((192, 108))
     base = _settings(sun_light_dir=LOW_SUN)

@@ -11,11 +11,18 @@ import numpy as np
 import pytest
 
 from benchmarks.sun_bench import T_2000, T_2051, direction_error_deg, random_cases
-from renderer import sun
-from renderer.sun import (delta_t_seconds, light_direction, parse_time, spa_angles,
-                          sun_position, suncalc_angles, utc_seconds)
 from shaderkit.errors import UsageError
-from shaderkit.ubo_defs import SHARED_CONFIG
+from shaderkit.renderer.scene import sun
+from shaderkit.renderer.scene.sun import (
+    delta_t_seconds,
+    light_direction,
+    parse_time,
+    spa_angles,
+    sun_position,
+    suncalc_angles,
+    utc_seconds,
+)
+from shaderkit.renderer.scene.ubo_blocks import SHARED_CONFIG
 
 GLOCKNER = (47.07386676653372, 12.694470292406267)
 SPA_MAX_DEG = 3e-5       # measured 1.05e-5 over 2000-2050; SPA itself claims 3e-4
@@ -26,8 +33,9 @@ SUNCALC_MAX_DEG = 0.355  # REFERENCE.md section 8
 def pvlib_spa():
     """pvlib spa_python for unix seconds (geometric/apparent zenith, azimuth): the reference."""
     try:
-        from benchmarks.sun_bench import pvlib_reference
         import pvlib  # noqa: F401
+
+        from benchmarks.sun_bench import pvlib_reference
     except ImportError:
         if os.environ.get("CI") == "true":
             pytest.fail("pvlib missing (a test extra; required when CI=true)", pytrace=False)

@@ -23,11 +23,11 @@ MAX_RELATIVE = 1e-6
 
 @pytest.mark.parametrize("lat0", [0.0, 47.0, 70.0, 80.0])
 def test_world_z_is_altitude_over_cos_lat(gl_ok, gl_context, shared_cache, lat0):  # noqa: F811
-    from renderer.camera import Camera
-    from renderer.demtiles import DemTileSource
-    from renderer.geo import lat_lon_alt_to_world, world_to_lat_lon_alt
-    from renderer.pipeline import Pipeline
-    from renderer.settings import RenderSettings
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.scene.camera import Camera
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
+    from shaderkit.renderer.terrain.geo import lat_lon_alt_to_world, world_to_lat_lon_alt
 
     half_lon = 0.05 / math.cos(math.radians(lat0))  # ~5.5 km each way at every latitude
     dem = analytic_dem(lambda x, y: np.full_like(x * y, ALTITUDE), lat0, 11.0, half_lon, 0.05, 0.001, f"flat {lat0}")

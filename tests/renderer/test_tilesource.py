@@ -11,11 +11,19 @@ import numpy as np
 import pytest
 from aiohttp import web
 
-from renderer.errors import TileFormatError, TileServerError
-from renderer.geo import TileId, tile_for_lonlat
-from renderer.tilesource import (ORTHO_PATTERN, CombinedTileSource, FolderTileSource, HttpTileSource, fetch_all,
-                                 format_pattern, open_source, write_tile_folder)
 from shaderkit.errors import SourceReadError, UsageError
+from shaderkit.renderer.errors import TileFormatError, TileServerError
+from shaderkit.renderer.terrain.geo import TileId, tile_for_lonlat
+from shaderkit.renderer.terrain.tilesource import (
+    ORTHO_PATTERN,
+    CombinedTileSource,
+    FolderTileSource,
+    HttpTileSource,
+    fetch_all,
+    format_pattern,
+    open_source,
+    write_tile_folder,
+)
 
 SHARED_DATA = Path(__file__).resolve().parents[3] / "shared" / "data"  # ../shared/data from the project root
 AUSTRIA_DEM = SHARED_DATA / "austria_dem_wgs84.tif"
@@ -47,9 +55,9 @@ class Served:
 def served(tmp_path_factory) -> Served:
     """A tile folder made from the Austria DEM with the real ortho photos of the quad; without
     ../shared/data, from the embedded Jacksboro DEM (heights only), so the HTTP tests still run."""
-    from renderer.dem import load_jacksboro, read_geotiff
-    from renderer.demtiles import DemTileSource
-    from renderer.errors import EmbeddedDemUnavailableError
+    from shaderkit.renderer.errors import EmbeddedDemUnavailableError
+    from shaderkit.renderer.terrain.dem import load_jacksboro, read_geotiff
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     root = tmp_path_factory.mktemp("tiles")
     if AUSTRIA_DEM.exists() and ALPINE_TILES.exists():
@@ -107,7 +115,7 @@ def test_quad_ortho_folder_and_combined_source(alpine_tiles, austria_source):
 
 
 def test_open_source(austria_dem_path, tile_folder):
-    from renderer.demtiles import DemTileSource
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
 
     assert isinstance(open_source(austria_dem_path), DemTileSource)
     assert isinstance(open_source(tile_folder), FolderTileSource)

@@ -11,14 +11,24 @@ from datetime import datetime, timedelta, timezone
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from renderer import urlstate
-from renderer.urlstate import (GeoPoint, UrlState, UrlStateError, decode_config, decode_query,
-                               default_config, encode_config, encode_query, pack_payload,
-                               unpack_payload)
 from shaderkit.errors import UsageError
-from shaderkit.ubo_defs import SHARED_CONFIG
+from shaderkit.renderer.scene import urlstate
+from shaderkit.renderer.scene.ubo_blocks import SHARED_CONFIG
+from shaderkit.renderer.scene.urlstate import (
+    GeoPoint,
+    UrlState,
+    UrlStateError,
+    decode_config,
+    decode_query,
+    default_config,
+    encode_config,
+    encode_query,
+    pack_payload,
+    unpack_payload,
+)
 
 ORIGINAL_DEFAULT = ("AAABEHjas__AAAb26PQFKP2ocrkDkN6PRsOAPS79D_DTcP0_ILQDB6q4gwOqeXDxpAOo-nGYiwUwovEVoGIo4gDYC"
                     "hwa")

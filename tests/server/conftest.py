@@ -8,7 +8,7 @@ import aiohttp
 import pytest
 import pytest_asyncio
 
-from server import ServerConfig, create_app, start_server
+from shaderkit.server import ServerConfig, create_app, start_server
 
 from .live_support import SECRET, write_project
 

@@ -7,7 +7,7 @@ import os
 import time
 from pathlib import Path
 
-from server import keys
+from shaderkit.server import keys
 
 MANIFEST = """\
 targets = ["gl330", "es300"]

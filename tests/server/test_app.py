@@ -10,7 +10,15 @@ import aiohttp
 import jinja2
 import pytest
 
-from server import ServerConfig, ServerConfigError, ServerError, create_app, keys, start_server, templates
+from shaderkit.server import (
+    ServerConfig,
+    ServerConfigError,
+    ServerError,
+    create_app,
+    keys,
+    start_server,
+    templates,
+)
 
 pytestmark = pytest.mark.asyncio
 

@@ -8,10 +8,10 @@ import time
 
 import pytest
 
-from server.build import SnapshotBuilder, render_diagnostic
-from server.config import DEFAULT_EXTENSIONS, ServerConfig, ServerConfigError
-from server.snapshot import Unstable, read_snapshot
 from shaderkit.build import IncrementalBuilder, write_bundle
+from shaderkit.server.build import SnapshotBuilder, render_diagnostic
+from shaderkit.server.config import DEFAULT_EXTENSIONS, ServerConfig, ServerConfigError
+from shaderkit.server.snapshot import Unstable, read_snapshot
 
 from .live_support import MANIFEST, SECRET
 

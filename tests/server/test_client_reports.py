@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from server import ServerConfig, create_app
+from shaderkit.server import ServerConfig, create_app
 
 from .live_support import rebuild
 

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from server import ServerConfig, create_app, keys
+from shaderkit.server import ServerConfig, create_app, keys
 
 from .live_support import rebuild
 

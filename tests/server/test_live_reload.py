@@ -7,10 +7,17 @@ import os
 
 import pytest
 
-from server import keys
+from shaderkit.server import keys
 
-from .live_support import (manifest_of, next_revision, save_atomic, save_in_place, save_vim_backup,
-                          settled, until)
+from .live_support import (
+    manifest_of,
+    next_revision,
+    save_atomic,
+    save_in_place,
+    save_vim_backup,
+    settled,
+    until,
+)
 
 pytestmark = pytest.mark.asyncio
 
@@ -178,11 +185,11 @@ async def test_a_restart_mid_session(live, project, http):
 
 
 async def test_polling_when_inotify_is_unavailable(live, project, http, monkeypatch, caplog):
-    import server.watch
+    from shaderkit.server import watch as server_watch
 
     def no_inotify():
         raise OSError(28, "inotify watch limit reached")
-    monkeypatch.setattr(server.watch, "Observer", no_inotify)
+    monkeypatch.setattr(server_watch, "Observer", no_inotify)
     srv = await live()
     assert "polling" in caplog.text
     save_atomic(project / "main.vert", "void main() { gl_Position = vec4(7.0); }\n")

@@ -15,9 +15,9 @@ import time
 import aiohttp
 import pytest
 
-import cli
 from benchmarks.static_servers import Nginx, StaticServerUnavailable, nginx_path
-from renderer.reload_client import ReloadClient, compile_revision
+from shaderkit import cli
+from shaderkit.renderer.reload.client import ReloadClient, compile_revision
 from shaderkit.variants import program_hash
 
 pytestmark = pytest.mark.asyncio

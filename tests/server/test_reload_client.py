@@ -13,9 +13,9 @@ import time
 
 import pytest
 
-from renderer.reload_client import HotReload, ReloadClient, compile_revision
-from renderer.reload_ondemand import OnDemandReload
-from server import ServerConfig, keys, start_server
+from shaderkit.renderer.reload.client import HotReload, ReloadClient, compile_revision
+from shaderkit.renderer.reload.ondemand import OnDemandReload
+from shaderkit.server import ServerConfig, keys, start_server
 from shaderkit.variants import VariantKey, program_hash
 
 from .live_support import rebuild
@@ -186,7 +186,7 @@ async def _report_of(http, server, client: str, program: str, timeout: float = 5
 
 async def test_hot_reload_keeps_the_last_good_program_and_recovers(live, project, clients, http,
                                                                   gl_context, caplog):
-    from renderer.program_cache import ProgramCache
+    from shaderkit.renderer.gpu.program_cache import ProgramCache
 
     server = await live(watch=False)
     client = clients(server.url, mode="longpoll", name="renderer")
@@ -270,7 +270,7 @@ async def test_on_demand_times_out_per_file(project):
 
 
 async def test_on_demand_reload_swaps_the_programs_in_use(live, project, tmp_path, gl_context):
-    from renderer.program_cache import ProgramCache
+    from shaderkit.renderer.gpu.program_cache import ProgramCache
 
     local = tmp_path / "local"
     shutil.copytree(project, local)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from server import ServerConfig, start_server
+from shaderkit.server import ServerConfig, start_server
 
 from .live_support import rebuild
 

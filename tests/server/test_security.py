@@ -11,7 +11,6 @@ import pytest
 
 from .live_support import SECRET, next_revision
 
-
 pytestmark = pytest.mark.asyncio
 
 

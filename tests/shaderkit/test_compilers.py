@@ -9,8 +9,7 @@ from pathlib import Path
 import pytest
 
 from shaderkit import compilers
-from shaderkit.compilers import (CompileResult, GlslangCompiler, MesaCompiler, compile_units,
-                                 partner_source)
+from shaderkit.compilers import CompileResult, GlslangCompiler, MesaCompiler, compile_units, partner_source
 from shaderkit.diagnostics import format_text
 from shaderkit.errors import CompilerUnavailableError, UsageError
 from shaderkit.origin import OriginMap

@@ -8,8 +8,15 @@ from pathlib import Path
 
 import pytest
 
-from shaderkit.diagnostics import (Diagnostic, format_github, format_json, format_text,
-                                   message_token, parse_log, remap)
+from shaderkit.diagnostics import (
+    Diagnostic,
+    format_github,
+    format_json,
+    format_text,
+    message_token,
+    parse_log,
+    remap,
+)
 from shaderkit.origin import OriginMap
 from shaderkit.unit import Unit
 

@@ -12,10 +12,11 @@ import os
 import shutil
 
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from shaderkit import preprocess
-from shaderkit.errors import ShaderkitError, PreprocessError
+from shaderkit.errors import PreprocessError, ShaderkitError
 from shaderkit.oracle import glslang_preprocess, glslang_preprocess_text, token_stream
 
 NAMES = ["A", "B", "C", "D"]

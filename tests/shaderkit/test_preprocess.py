@@ -7,10 +7,17 @@ import time
 
 import pytest
 
-from shaderkit import preprocess, Preprocessor
-from shaderkit.errors import (IncludeCycleError, IncludeEscapeError, IncludeNotFoundError,
-                              LimitExceededError, PreprocessError, SourceDecodeError,
-                              SourceReadError, UsageError)
+from shaderkit import Preprocessor, preprocess
+from shaderkit.errors import (
+    IncludeCycleError,
+    IncludeEscapeError,
+    IncludeNotFoundError,
+    LimitExceededError,
+    PreprocessError,
+    SourceDecodeError,
+    SourceReadError,
+    UsageError,
+)
 
 
 def write(tmp_path, files: dict[str, str | bytes]):

@@ -13,14 +13,27 @@ import subprocess
 import jinja2
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from shaderkit.errors import CompilerUnavailableError, UsageError
 from shaderkit.gl import create_context
-from shaderkit.ubo import (TYPES, Field, UniformBlock, create_template_environment,
-                           header_filename, render_block_glsl, write_block_headers)
-from shaderkit.ubo_defs import (CAMERA_CONFIG, DEFAULT_HEADER_DIR, SHADOW_CONFIG,
-                                SHARED_CONFIG, TERRAIN_BLOCKS)
+from shaderkit.renderer.scene.ubo_blocks import (
+    CAMERA_CONFIG,
+    DEFAULT_HEADER_DIR,
+    SHADOW_CONFIG,
+    SHARED_CONFIG,
+    TERRAIN_BLOCKS,
+)
+from shaderkit.ubo import (
+    TYPES,
+    Field,
+    UniformBlock,
+    create_template_environment,
+    header_filename,
+    render_block_glsl,
+    write_block_headers,
+)
 
 # REFERENCE.md section 2: offset of every member, and the block sizes.
 REFERENCE_OFFSETS = {
@@ -210,7 +223,7 @@ def test_bad_declarations_raise_usage_error(make, pattern):
 def test_checked_in_headers_are_current():
     for block in TERRAIN_BLOCKS:
         text = (DEFAULT_HEADER_DIR / header_filename(block)).read_text(encoding="utf-8")
-        assert text == render_block_glsl(block), "regenerate: python -m shaderkit.ubo_defs"
+        assert text == render_block_glsl(block), "regenerate: python -m shaderkit.renderer.scene.ubo_blocks"
 
 
 def test_header_text():

@@ -3,7 +3,8 @@ gives every key the program that preprocessing with all its defines gives: rando
 
 from __future__ import annotations
 
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from shaderkit import Preprocessor
 from shaderkit.programs import load_manifest

@@ -10,7 +10,8 @@ import tempfile
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from shaderkit.build import IncrementalBuilder, write_bundle
 from shaderkit.errors import PreprocessError
@@ -189,7 +190,8 @@ def test_incremental_manifest_edit_rebuilds_only_changed_programs(project):
 def test_cli_variants_build_and_check_all_variants(project, tmp_path_factory, capsys, gl_context,
                                                     glslang_validator):
     import json
-    from cli import main
+
+    from shaderkit.cli import main
 
     assert main(["variants", "--root", str(project), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)

@@ -407,7 +407,7 @@ def perspective(np, fov_deg=60.0, aspect=1.0, near=1.0, far=1e6):
 def test_one_tile_frame(ctx, preprocessor):
     """A planar ramp tile seen from above: G-buffer contents, then compose and the sky."""
     np = pytest.importorskip("numpy")
-    from shaderkit.ubo_defs import CAMERA_CONFIG, SHADOW_CONFIG, SHARED_CONFIG
+    from shaderkit.renderer.scene.ubo_blocks import CAMERA_CONFIG, SHADOW_CONFIG, SHARED_CONFIG
 
     size = 64
     zoom, tx, ty = 12, 2192, 2650  # TMS, near 47 N

@@ -1,0 +1,139 @@
+"""Tile drawing: the shared index strip, per-tile GPU textures, the geometry and shadow passes.
+
+The tile mesh has no vertex buffer: ``tile_geometry.glsl`` builds every vertex from
+gl_VertexID, so a tile is one draw of one index strip with its own uniforms and textures.
+The strip is the original's ``surface_quads_with_curtains``: the 65 x 65 grid row by row with
+degenerate joins (8446 indices), then the curtain ring pairing each border vertex with its
+curtain vertex, closed on the first pair (514), 8960 in all.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+
+from shaderkit.renderer.terrain.albedo import tile_albedo
+from shaderkit.renderer.terrain.geo import TileId, tile_bounds
+from shaderkit.renderer.terrain.heights import TILE_SIZE, rgb_to_raw
+from shaderkit.renderer.terrain.tiledata import TileData
+
+TEXTURE_UNIT_HEIGHT = 0
+TEXTURE_UNIT_ORTHO = 1
+
+
+def surface_quads(n: int) -> list[int]:
+    indices = []
+    for row in range(n - 1):
+        for col in range(n):
+            indices += (col + row * n, col + (row + 1) * n)
+        indices += ((row + 1) * n + n - 1, (row + 1) * n)
+    return indices[:-2]
+
+
+def surface_quads_with_curtains(n: int = TILE_SIZE) -> np.ndarray:
+    """The original's strip (checked against its unit test vectors for n = 2, 3)."""
+    indices = surface_quads(n)
+    curtain = first = n * n
+    border = ([(row, n - 1) for row in range(n - 1, 0, -1)] + [(0, col) for col in range(n - 1, 0, -1)]
+              + [(row, 0) for row in range(n - 1)] + [(n - 1, col) for col in range(n - 1)])
+    for row, col in border:
+        indices += (col + row * n, curtain)
+        curtain += 1
+    indices += ((n - 1) * n + n - 1, first)
+    return np.asarray(indices, dtype=np.uint16 if n * n + 4 * n < 65536 else np.uint32)
+
+
+def _square_heights(raw: np.ndarray) -> np.ndarray:
+    # Legacy 64 x 64 tiles lack the shared border: repeat the last row/column (an approximation).
+    if raw.shape == (TILE_SIZE, TILE_SIZE):
+        return raw
+    return np.pad(raw, ((0, TILE_SIZE - raw.shape[0]), (0, TILE_SIZE - raw.shape[1])), mode="edge")
+
+
+class TileTextures:
+    """GPU textures per tile (R16UI heights, RGB8 albedo with mipmaps), least recently used out."""
+
+    def __init__(self, ctx, capacity: int = 512):
+        self.ctx = ctx
+        self.capacity = capacity
+        self._items: OrderedDict[TileId, tuple] = OrderedDict()
+        self.uploads = 0
+        self.albedo_kinds: set[str] = set()
+
+    def get(self, data: TileData) -> tuple:
+        import moderngl
+
+        item = self._items.get(data.tile)
+        if item is not None:
+            self._items.move_to_end(data.tile)
+            return item
+        raw = np.ascontiguousarray(_square_heights(rgb_to_raw(data.height_rgb)))
+        heights = self.ctx.texture((TILE_SIZE, TILE_SIZE), 1, raw.tobytes(), dtype="u2")
+        heights.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        heights.repeat_x = heights.repeat_y = False
+        albedo = tile_albedo(data)
+        rgb = np.ascontiguousarray(albedo.rgb, dtype=np.uint8)
+        ortho = self.ctx.texture((rgb.shape[1], rgb.shape[0]), 3, rgb.tobytes())
+        ortho.repeat_x = ortho.repeat_y = False
+        ortho.build_mipmaps()
+        ortho.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        item = (heights, ortho, albedo.kind)
+        self.albedo_kinds.add(albedo.kind)
+        self._items[data.tile] = item
+        self.uploads += 1
+        while len(self._items) > self.capacity:
+            _, (h, o, _) = self._items.popitem(last=False)
+            h.release()
+            o.release()
+        return item
+
+    def release(self) -> None:
+        for h, o, _ in self._items.values():
+            h.release()
+            o.release()
+        self._items.clear()
+
+
+def relative_bounds(tile: TileId, camera_position) -> tuple[float, float, float, float]:
+    """Tile bounds minus the camera, in float64 before the GPU's float32."""
+    b = tile_bounds(tile)
+    cx, cy = float(camera_position[0]), float(camera_position[1])
+    return (b.xmin - cx, b.ymin - cy, b.xmax - cx, b.ymax - cy)
+
+
+class TileDrawer:
+    """Draws a list of tiles with one program handle (geometry or shadow pass)."""
+
+    def __init__(self, ctx, textures: TileTextures):
+        self.ctx = ctx
+        self.textures = textures
+        self.indices = surface_quads_with_curtains()
+        self.index_buffer = ctx.buffer(self.indices.tobytes())
+        self.index_size = self.indices.dtype.itemsize
+        self.draws = 0
+
+    def draw(self, handle, tiles: list[TileData], camera_position, limit: int | None = None) -> int:
+        import moderngl
+
+        vao = handle.vertex_array(self.index_buffer, self.index_size)
+        handle.set(height_texture=TEXTURE_UNIT_HEIGHT, ortho_texture=TEXTURE_UNIT_ORTHO)
+        program = handle.program
+        bounds = program.get("tile_bounds", None)
+        tile_id = program.get("tile_id", None)
+        count = 0
+        for data in tiles[:limit]:
+            heights, ortho, _ = self.textures.get(data)
+            heights.use(TEXTURE_UNIT_HEIGHT)
+            ortho.use(TEXTURE_UNIT_ORTHO)
+            if bounds is not None:
+                bounds.value = relative_bounds(data.tile, camera_position)
+            if tile_id is not None:
+                tile_id.value = (data.tile.x, data.tile.y, data.tile.z)
+            vao.render(moderngl.TRIANGLE_STRIP)
+            count += 1
+        self.draws += count
+        return count
+
+    def release(self) -> None:
+        self.index_buffer.release()
