@@ -284,15 +284,15 @@ async def _measure(base: str, blob_path: str, seconds: float, clients: int) -> d
 
 
 def throughput(seconds: float, clients: int) -> dict:
-    from benchmarks.static_servers import Nginx, PythonHttpServer, StaticServerUnavailable
-    from shaderkit import cli
+    from shaderkit.build import IncrementalBuilder, write_bundle
+    from shaderkit.server.static_servers import Nginx, PythonHttpServer, StaticServerUnavailable
 
     out: dict = {"clients": clients, "seconds_each": seconds}
     with tempfile.TemporaryDirectory(prefix="shaderkit-bundle-") as tmp:
         dist = os.path.join(tmp, "dist")
         root = os.path.join(REPO, "shaders")
-        if cli.main(["build", "--root", root, "--out", dist, "--variants", "defaults"]) != 0:
-            raise RuntimeError("cli.py build failed")
+        builder = IncrementalBuilder(os.path.join(root, "programs.toml"), variants="defaults")
+        write_bundle(builder.build(), builder.manifest, dist)  # as ``cli.py build`` writes it
         old = time.time() - 60                    # a settled bundle: its ETags are trusted
         for folder, _, names in os.walk(dist):
             for name in names:

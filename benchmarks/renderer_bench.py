@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks import save_results
+from shaderkit.renderer.reference.uber import uber_handles
 
 ROOT = Path(__file__).resolve().parent.parent
 AUSTRIA_DEM = ROOT.parent / "shared" / "data" / "austria_dem_wgs84.tif"
@@ -39,22 +40,6 @@ UBER_DIR = Path(__file__).resolve().parent / "uber"
 SIZES = ((640, 360), (1280, 720))
 QUALITIES = (0.25, 0.5, 1.0, 2.0)
 STAGES = ("atmosphere", "geometry", "compose")
-
-
-def _uber_handles(cache):
-    from shaderkit.preprocess import Preprocessor
-
-    shaders = ROOT / "shaders"
-    pp = Preprocessor([str(shaders)])
-
-    def unit(path, **defines):
-        return pp.preprocess(str(path), target="gl330", defines=defines)
-
-    tile = {"vertex": unit(UBER_DIR / "tile_uber.vert", CURTAIN_MODE=1),
-            "fragment": unit(UBER_DIR / "tile_uber.frag", OCTAHEDRAL_ENCODER=1)}
-    compose = {"vertex": unit(shaders / "screen_pass.vert"),
-               "fragment": unit(UBER_DIR / "compose_uber.frag", OCTAHEDRAL_ENCODER=1)}
-    return {"tile": cache.adhoc("tile_uber", tile), "compose": cache.adhoc("compose_uber", compose)}
 
 
 def _interleaved(pipeline, camera, runs: dict, reps: int) -> dict:
@@ -116,7 +101,7 @@ def bench_scene(ctx, source, camera, reps: int) -> dict:
     pipeline = Pipeline(ctx, source, profile=True)
     out = {"uber": [], "sort": [], "quality": []}
     try:
-        uber = _uber_handles(pipeline.cache)
+        uber = uber_handles(pipeline.cache, UBER_DIR, ROOT / "shaders")
         configs = [RenderSettings(overlay=m) for m in OVERLAY_NAMES] + [RenderSettings(normal_mode=0)]
         for s in configs:
             ab = _interleaved(pipeline, camera, {"variant": (s, {}), "uber": (s, uber)}, reps)

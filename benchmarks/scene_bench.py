@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from benchmarks import save_results
-from benchmarks.sun_bench import direction_error_deg, pvlib_reference, random_cases
+from shaderkit.renderer.reference.solar import direction_error_deg, pvlib_reference, random_cases
 
 ALGORITHMS = ("suncalc", "spa")
 VARIANTS = {"off": 0, "original": 1, "true metres": 2}

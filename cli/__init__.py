@@ -43,11 +43,14 @@ def cmd_preprocess(args) -> int:
 
 
 def _variant_selection(value: str):
-    from shaderkit.build import load_variant_requests
+    from shaderkit.build import parse_selection
 
-    return value if value in ("all", "defaults") else load_variant_requests(value)
+    return parse_selection(value)
 
 
+VARIANTS_HELP = ("used: what the manifest's variant sets and toggles reach; all: the full matrix "
+                 "(constraints applied); defaults: one per program; SET[,SET]: those sets' reach; "
+                 "FILE: a JSON list of {program, defines}")
 ROOT_HELP = "shader folder with programs.toml (default: ./shaders if it has one, else the shipped shaders)"
 
 
@@ -72,9 +75,15 @@ def cmd_check(args) -> int:
                   file=sys.stderr)
             return 2
         targets = None if args.target in (None, "all") else [args.target]
+        cache_dir = args.cache_dir or os.environ.get("SHADERKIT_CACHE_DIR") or None
         report = check_variants(_manifest_path(_root(args)), _variant_selection(args.variants),
-                                targets=targets, jobs=args.jobs)
+                                targets=targets, jobs=args.jobs, scheduler=args.scheduler,
+                                cache_dir=cache_dir, use_cache=not args.no_cache)
     else:
+        if args.scheduler or args.cache_dir or args.no_cache:
+            print("shaderkit: --scheduler, --cache-dir and --no-cache apply to --variants checks",
+                  file=sys.stderr)
+            return 2
         files = args.files or find_stage_files(_root(args))
         if not files:
             print(f"shaderkit: no stage files ({', '.join(STAGE_SUFFIXES)}) under {_root(args)}",
@@ -91,8 +100,10 @@ def cmd_check(args) -> int:
 
 
 def cmd_variants(args) -> int:
+    from shaderkit.matrix import Matrix, analyse_matrix, matrix_size
     from shaderkit.programs import load_manifest
-    from shaderkit.variants import VariantResolver, analyse_program
+    from shaderkit.progress import Progress
+    from shaderkit.variants import VariantResolver
 
     manifest = load_manifest(_manifest_path(_root(args)))
     names = [args.program] if args.program else sorted(manifest.programs)
@@ -102,25 +113,28 @@ def cmd_variants(args) -> int:
                   file=sys.stderr)
             return 2
     resolver = VariantResolver(manifest)
-    reports = {n: analyse_program(resolver, manifest.programs[n]).as_json() for n in names}
+    matrix = Matrix(resolver)
+    total = sum(matrix_size(resolver, manifest.programs[n], manifest.targets) for n in names)
+    with Progress(total, "variants", "key") as bar:
+        reports = {n: analyse_matrix(matrix, manifest.programs[n], tick=bar.update).as_json() for n in names}
+        bar.summary = (f"variants: {len(names)} program(s), {bar.done} key(s) x target evaluated "
+                       f"in {bar.seconds:.1f} s")
     if args.json:
         print(json.dumps({"programs": reports}, indent=1, sort_keys=True))
         return 0
-    print(f"{'program':<16}{'requested':>10}{'unique':>8}{'texts':>7}  effective axes / dead axes")
+    print(f"{'program':<16}{'requested':>10}{'unique':>8}{'texts':>7}{'reachable':>10}{'r.unique':>9}"
+          f"  effective axes / dead axes")
     for n, r in reports.items():
-        print(f"{n:<16}{r['requested']:>10}{r['unique']:>8}{r['unique_texts']:>7}  "
-              f"{', '.join(r['effective']) or '-'} / {', '.join(r['dead']) or '-'}")
+        print(f"{n:<16}{r['requested']:>10}{r['unique']:>8}{r['unique_texts']:>7}{r['reachable']:>10}"
+              f"{r['reachable_unique']:>9}  {', '.join(r['effective']) or '-'} / {', '.join(r['dead']) or '-'}")
     return 0
 
 
 def cmd_build(args) -> int:
-    from shaderkit.build import IncrementalBuilder, write_bundle
+    from shaderkit.build import build_bundle
 
-    builder = IncrementalBuilder(_manifest_path(_root(args)), variants=_variant_selection(args.variants),
-                                 targets=None if args.target in (None, "all") else [args.target])
-    counts = write_bundle(builder.build(), builder.manifest, args.out)
-    print(f"wrote {args.out}: {counts['variants']} variant(s), {counts['blobs']} unique text(s), "
-          f"{counts['files_written']} file(s) changed", file=sys.stderr)
+    build_bundle(_manifest_path(_root(args)), _variant_selection(args.variants),
+                 targets=None if args.target in (None, "all") else [args.target], out_dir=args.out)
     return 0
 
 
@@ -145,18 +159,26 @@ def cmd_remap(args) -> int:
     return 1 if any(d.severity == "error" for d in diags) else 0
 
 
+def _served_variants(value: str):
+    which = _variant_selection(value)
+    return tuple(which) if isinstance(which, list) else which
+
+
 def cmd_serve(args) -> int:
     from shaderkit.server import ServerConfig, run
 
     return run(ServerConfig(root=_root(args), host=args.host, port=args.port,
-                            debounce_ms=args.debounce_ms, variants=args.variants))
+                            debounce_ms=args.debounce_ms, variants=_served_variants(args.variants)))
 
 
+# command -> (module in cli/, its main, help); imported on use, so the others start without numpy
 DELEGATED = {
-    "render": ("shaderkit.renderer.render", "render terrain to a PNG (embedded DEM by default; --preset, --dem, --tiles)"),
-    "profile": ("shaderkit.renderer.gpu.profiler", "frame profiler: per-stage timers over N frames, table and PNG chart"),
-    "sun": ("shaderkit.renderer.scene.sun", "sun position and light direction at a place and time (LAT LON TIME)"),
-    "url": ("shaderkit.renderer.scene.urlstate", "decode or encode the web build's URL scene state"),
+    "render": ("render", "main",
+               "render terrain to a PNG (embedded DEM by default; --preset, --dem, --tiles)"),
+    "profile": ("render", "profile_main",
+                "frame profiler: per-stage timers over N frames, table and PNG chart"),
+    "sun": ("scene", "sun_main", "sun position and light direction at a place and time (LAT LON TIME)"),
+    "url": ("scene", "url_main", "decode or encode the web build's URL scene state"),
 }
 
 
@@ -181,22 +203,31 @@ def build_parser() -> argparse.ArgumentParser:
     _add_source_options(p, ("gl330", "es300", "all"))
     p.add_argument("--root", default=None, help=ROOT_HELP + "; where to look when no FILE is given")
     p.add_argument("--format", choices=("text", "json", "github"), default="text")
-    p.add_argument("--variants", metavar="all|defaults|FILE",
-                   help="check the manifest's variants (ROOT/programs.toml) instead of files")
-    p.add_argument("--jobs", type=int, default=None, help="compile processes (default: CPU count)")
+    p.add_argument("--variants", metavar="used|all|defaults|SET[,SET]|FILE",
+                   help="check the manifest's variants (ROOT/programs.toml) instead of files: " + VARIANTS_HELP)
+    p.add_argument("--jobs", type=int, default=None,
+                   help="local Dask worker processes for --variants (default: CPU count)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="compile --variants on this running Dask cluster instead of local workers")
+    p.add_argument("--cache-dir", metavar="DIR", default=None,
+                   help="results cache (default: $SHADERKIT_CACHE_DIR, else $XDG_CACHE_HOME/shaderkit/check)")
+    p.add_argument("--no-cache", action="store_true", help="neither read nor write the results cache")
     p.set_defaults(func=cmd_check)
 
-    p = sub.add_parser("variants", help="variant counts, effective and dead axes per program")
+    p = sub.add_parser("variants", help="variant counts (full matrix and reachable), effective and dead "
+                                        "axes per program")
     p.add_argument("--root", default=None, help=ROOT_HELP)
     p.add_argument("--program", default=None)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_variants)
 
-    p = sub.add_parser("build", help="write a reproducible bundle of the manifest's variants")
+    p = sub.add_parser("build", help="write a reproducible bundle of the manifest's variants "
+                                     "(--variants all: residual texts + a variant table)")
     p.add_argument("--root", default=None, help=ROOT_HELP)
     p.add_argument("--out", default="dist")
     p.add_argument("--target", choices=("gl330", "es300", "all"), default=None)
-    p.add_argument("--variants", default="all", metavar="all|defaults|FILE")
+    p.add_argument("--variants", default="used", metavar="used|all|defaults|SET[,SET]|FILE",
+                   help=VARIANTS_HELP + " (default: used)")
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("remap", help="map a driver log for FILE's flattened source back to the sources")
@@ -213,12 +244,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=5500)
     p.add_argument("--debounce-ms", type=int, default=30, metavar="N",
                    help="quiet time after the last file event before a rebuild")
-    p.add_argument("--variants", default="defaults", choices=("defaults", "all"),
-                   help="which variants each revision resolves (all: every combination)")
+    p.add_argument("--variants", default="used",
+                   metavar="used|all|defaults|SET[,SET]|FILE",
+                   help="which variants each revision resolves: " + VARIANTS_HELP + " (default: used)")
     p.set_defaults(func=cmd_serve)
 
-    # numpy-backed commands parse their own options (see main), so others start without numpy
-    for name, (module, text) in DELEGATED.items():
+    # numpy-backed commands parse their own options (see main)
+    for name, (_, _, text) in DELEGATED.items():
         sub.add_parser(name, help=text, add_help=False)
 
     p = sub.add_parser("bench", help="run a benchmark (preprocess, variants, sun, ...)")
@@ -235,7 +267,8 @@ def main(argv=None) -> int:
     try:
         if argv and argv[0] in DELEGATED:
             import importlib
-            return importlib.import_module(DELEGATED[argv[0]][0]).cli_main(argv[1:])
+            module, func, _ = DELEGATED[argv[0]]
+            return getattr(importlib.import_module(f"shaderkit.cli.{module}"), func)(argv[1:])
         args = build_parser().parse_args(argv)
         return args.func(args)
     except ShaderkitError as err:

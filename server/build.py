@@ -17,7 +17,8 @@ import time
 import tomllib
 from dataclasses import dataclass, field
 
-from shaderkit.build import bundle_document, select_keys, variant_name
+from shaderkit.build import select_keys
+from shaderkit.bundle import bundle_document, variant_name
 from shaderkit.errors import ShaderkitError, ShaderSourceError, Site
 from shaderkit.preprocess import Preprocessor
 from shaderkit.programs import Manifest, ManifestError, parse_manifest
@@ -31,7 +32,7 @@ from .snapshot import Snapshot
 @dataclass
 class BuildResult:
     snapshot: Snapshot
-    programs: dict | None                 # bundle shape (see shaderkit.build.write_bundle)
+    programs: dict | None                 # bundle shape (see shaderkit.bundle)
     targets: list[str] = field(default_factory=list)
     blobs: dict[str, Unit] = field(default_factory=dict)   # text hash -> unit
     errors: list[dict] = field(default_factory=list)
@@ -44,7 +45,7 @@ class BuildResult:
 
 
 class SnapshotBuilder:
-    def __init__(self, manifest_rel: str = "programs.toml", variants="defaults",
+    def __init__(self, manifest_rel: str = "programs.toml", variants="used",
                  max_errors: int = 20, max_file_bytes: int = 4 * 1024 * 1024):
         self.manifest_rel = manifest_rel
         self.variants = variants
@@ -100,7 +101,8 @@ class SnapshotBuilder:
 
     def _manifest(self, snap: Snapshot, path: str) -> Manifest:
         try:
-            data = tomllib.loads(snap.files[self.manifest_rel].decode("utf-8"))
+            text = snap.files[self.manifest_rel].decode("utf-8")
+            data = tomllib.loads(text)
         except UnicodeDecodeError:
             raise ManifestError("not valid UTF-8", Site(path, 1)) from None
         except tomllib.TOMLDecodeError as err:
@@ -108,7 +110,7 @@ class SnapshotBuilder:
             msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(err))
             site = Site(path, int(m[1]), int(m[2])) if m else Site(path, 1)
             raise ManifestError(f"malformed TOML: {msg}", site) from None
-        manifest = parse_manifest(data, path)
+        manifest = parse_manifest(data, path, text)
         for program in manifest.programs.values():
             for stage, rel in program.stages.items():
                 # parse_manifest looked at the disk; the build must agree with the snapshot

@@ -5,6 +5,7 @@ from __future__ import annotations
 import ipaddress
 from dataclasses import dataclass
 
+from shaderkit.build import SetSelection
 from shaderkit.errors import ShaderkitError
 
 DEFAULT_PORT = 5500                     # the original's hot-reload base URL: http://localhost:5500/
@@ -28,9 +29,9 @@ class ServerConfig:
     port: int = DEFAULT_PORT
     debounce_ms: int = 30
     manifest: str = "programs.toml"          # relative to root; absent: serve files only
-    # "defaults" (one variant per program), "all" (the full matrix: seconds per edit on the
-    # project's compose.frag), or a tuple of {"program": NAME, "defines": {...}} requests
-    variants: str | tuple = "defaults"
+    # "used" (what the manifest's variant sets reach), "defaults" (one variant per program),
+    # "all" (the full matrix), a SetSelection, or a tuple of {"program": NAME, "defines": {...}}
+    variants: object = "used"
     allowed_origins: tuple[str, ...] = DEFAULT_ORIGINS   # "*", exact, or "http://host:*"
     extensions: tuple[str, ...] = DEFAULT_EXTENSIONS     # files taken into a snapshot
     watch: bool = True                       # False: rebuild only when asked (tests, one-shot)
@@ -55,11 +56,11 @@ class ServerConfig:
             raise ServerConfigError(f"port {self.port} is not in 0..65535")
         if not 0 <= self.debounce_ms <= 10_000:
             raise ServerConfigError(f"--debounce-ms {self.debounce_ms} is not in 0..10000")
-        if self.variants not in ("all", "defaults") and not (
-                isinstance(self.variants, tuple)
-                and all(isinstance(r, dict) and "program" in r for r in self.variants)):
-            raise ServerConfigError("variants must be 'all', 'defaults' or a tuple of "
-                                    "{'program': NAME, 'defines': {...}} requests")
+        if self.variants not in ("used", "all", "defaults") and not isinstance(self.variants, SetSelection) \
+                and not (isinstance(self.variants, tuple)
+                         and all(isinstance(r, dict) and "program" in r for r in self.variants)):
+            raise ServerConfigError("variants must be 'used', 'all', 'defaults', a SetSelection or a tuple "
+                                    "of {'program': NAME, 'defines': {...}} requests")
         for name in ("max_body_bytes", "max_waiters", "keep_revisions", "max_clients",
                      "max_reports_per_client", "max_file_bytes", "max_tree_bytes", "max_files",
                      "max_build_errors"):

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import asyncio
 import hashlib
-import json
 import secrets
 import time
 from collections import OrderedDict
@@ -21,12 +20,11 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping
 
+from shaderkit.bundle import manifest_bytes, manifest_document
 from shaderkit.unit import Unit
 
 from .build import BuildResult
 from .snapshot import Snapshot
-
-BUNDLE_FORMAT = "shaderkit-bundle/1"
 
 
 @dataclass(frozen=True)
@@ -40,9 +38,8 @@ class Revision:
     created: float = field(default_factory=time.time)
 
     def document(self, epoch: str, errors: list) -> dict:
-        return {"format": BUNDLE_FORMAT, "revision": self.number, "epoch": epoch,
-                "targets": list(self.targets), "programs": dict(self.programs),
-                "files": dict(self.snapshot.digests), "errors": errors}
+        return manifest_document(self.programs, self.targets, revision=self.number, epoch=epoch,
+                                 files=dict(self.snapshot.digests), errors=errors)
 
 
 @dataclass
@@ -141,7 +138,7 @@ class RevisionStore:
         key = (self.current.number, self._errors_version)   # not ``version``: pokes change nothing
         if self._doc_cache is None or self._doc_cache[0] != key:
             doc = self.current.document(self.epoch, self.errors)
-            body = (json.dumps(doc, sort_keys=True, indent=1) + "\n").encode()
+            body = manifest_bytes(doc)
             self._doc_cache = (key, body, '"' + hashlib.sha256(body).hexdigest()[:32] + '"')
         return self._doc_cache[1], self._doc_cache[2]
 

@@ -1,10 +1,13 @@
 """Bundles and incremental rebuilds of a program manifest.
 
-A bundle is reproducible (same input -> byte-identical output)::
+A bundle (``shaderkit.bundle`` owns its format) is reproducible: same input, same bytes::
 
     dist/manifest.json            program -> variant -> target -> stage -> text hash
-    dist/blobs/<hash>.glsl        flattened texts, one per canonical hash (deduplicated)
+    dist/blobs/<hash>.glsl        flattened texts, one per exact text (deduplicated)
     dist/origins/<hash>.json      their origin maps, paths relative to the shader root
+
+``build_bundle`` writes ``--variants all`` in the matrix format instead (``shaderkit.matrix_bundle``:
+one residual text per stage file and a variant -> program table, from one preprocess per stage).
 
 ``IncrementalBuilder`` keeps the resolved state and, after an edit, re-resolves only the
 stage texts whose files (or include look-ups) the edit touches, and reports which programs
@@ -13,11 +16,11 @@ must be recompiled: those whose canonical text changed.
 
 from __future__ import annotations
 
-import gc
 import json
 import os
 from dataclasses import dataclass, field
 
+from .bundle import bundle_document, variant_name, write_bundle  # noqa: F401 -- their old home
 from .errors import ShaderkitError, UsageError
 from .preprocess import Preprocessor
 from .programs import Manifest, load_manifest
@@ -25,14 +28,76 @@ from .source import directive_structure, identifiers
 from .variants import VariantBuild, VariantKey, VariantResolver
 
 
+SELECTION_WORDS = ("used", "all", "defaults")
+
+
+@dataclass(frozen=True)
+class SetSelection:
+    """``--variants SET[,SET]``: what these variant sets (and the toggles) reach."""
+
+    names: tuple[str, ...]
+
+
+def parse_selection(text: str):
+    """``used`` (the declared sets' reach), ``all``, ``defaults``, a JSON request FILE, or SET[,SET]."""
+    if text in SELECTION_WORDS:
+        return text
+    if text.endswith(".json") or os.path.sep in text or os.path.isfile(text):
+        return load_variant_requests(text)
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    if not names:
+        raise UsageError(f"--variants {text!r}: expected used, all, defaults, SET[,SET] or a JSON file")
+    return SetSelection(names)
+
+
 def select_keys(resolver: VariantResolver, program, which) -> list[VariantKey]:
-    """'all', 'defaults', or a list of {program, defines} requests (from a --variants FILE)."""
+    """'used', 'all', 'defaults', a SetSelection, or a list of {program, defines} requests."""
+    if which == "used":
+        return resolver.reachable_keys(program)
     if which == "all":
         return resolver.all_keys(program)
     if which == "defaults":
         return [resolver.key(program)]
+    if isinstance(which, SetSelection):
+        return resolver.reachable_keys(program, resolver.manifest.scenes.select(which.names))
     keys = [resolver.key(program, r.get("defines", {})) for r in which if r.get("program") == program.name]
     return sorted(set(keys))
+
+
+def build_bundle(manifest_path: str, which="used", targets=None, out_dir: str = "dist") -> dict:
+    """``shaderkit build``: resolve the selection and write its bundle; returns counts.
+
+    ``all`` writes the matrix format (``shaderkit.matrix_bundle``): one residual per stage and a
+    variant table, from one preprocess per stage file; the others resolve key by key into
+    format 1.  Either is written whole to a temporary folder and renamed over ``out_dir``.
+    """
+    from .matrix import Matrix
+    from .matrix_bundle import matrix_document, write_matrix_bundle
+    from .progress import Progress
+
+    if which != "all":
+        builder = IncrementalBuilder(manifest_path, variants=which, targets=targets)
+        total = len(builder.targets) * sum(len(select_keys(builder.resolver, p, which))
+                                           for p in builder.manifest.programs.values())
+        with Progress(total, "build", "variant") as bar:
+            builds = builder.build(bar.update)
+            counts = write_bundle(builds, builder.manifest, out_dir)
+            counts["programs"] = len({(t, b.program_hash) for (_, t), b in builds.items()})
+            bar.summary = (f"wrote {out_dir}: {counts['variants']} variant(s), {counts['programs']} "
+                           f"program(s), {counts['blobs']} unique text(s), {counts['files_written']} "
+                           f"file(s) changed in {bar.seconds:.1f} s")
+        return counts
+    manifest = load_manifest(manifest_path)
+    targets = tuple(sorted(targets or manifest.targets))
+    matrix = Matrix(VariantResolver(manifest))
+    total = sum(manifest.scenes.count_valid(list(p.axes)) for p in manifest.programs.values()) * len(targets)
+    with Progress(total, "build --variants all", "variant") as bar:
+        doc, units = matrix_document(matrix, targets, bar.update)
+        counts = write_matrix_bundle(doc, units, manifest.root, out_dir)
+        bar.summary = (f"wrote {out_dir}: {counts['variants']} variant(s), {counts['programs']} program(s), "
+                       f"{counts['blobs']} residual text(s), {counts['bytes'] / 1e3:,.0f} kB, "
+                       f"{counts['files_written']} file(s) changed in {bar.seconds:.1f} s")
+    return counts
 
 
 def load_variant_requests(path: str) -> list[dict]:
@@ -63,7 +128,7 @@ class RebuildReport:
 
 
 class IncrementalBuilder:
-    def __init__(self, manifest_path: str, variants="all", targets=None):
+    def __init__(self, manifest_path: str, variants="used", targets=None):
         self.manifest_path = os.path.abspath(manifest_path)
         self.which = variants
         self.requested_targets = targets
@@ -80,13 +145,16 @@ class IncrementalBuilder:
         self.resolver.manifest = manifest  # its memos stay valid: keyed by file and values
         self.targets = tuple(sorted(self.requested_targets or manifest.targets))
 
-    def build(self) -> dict[tuple[VariantKey, str], VariantBuild]:
+    def build(self, tick=None) -> dict[tuple[VariantKey, str], VariantBuild]:
+        """Resolve every selected key at every target; ``tick(n)``: progress, n variants done."""
         self.builds = {}
         self.users: dict[int, set] = {}   # id(unit) -> the variants built from it
         for program in self.manifest.programs.values():
             for key in select_keys(self.resolver, program, self.which):
                 for target in self.targets:
                     self._put((key, target), self.resolver.resolve(key, target))
+                if tick is not None:
+                    tick(len(self.targets))
         return self.builds
 
     def _put(self, ident, build: VariantBuild) -> None:
@@ -95,16 +163,6 @@ class IncrementalBuilder:
             self.users.setdefault(id(unit), set()).add(ident)
 
     def rebuild(self, changed_paths) -> RebuildReport:
-        # latency matters here (save-to-screen): no collector pause over the whole build state
-        enabled = gc.isenabled()
-        gc.disable()
-        try:
-            return self._rebuild(changed_paths)
-        finally:
-            if enabled:
-                gc.enable()
-
-    def _rebuild(self, changed_paths) -> RebuildReport:
         changed = sorted({os.path.realpath(p) for p in changed_paths})
         report = RebuildReport(changed)
         old = self.builds
@@ -155,71 +213,3 @@ class IncrementalBuilder:
             return False
         axes = set(self.manifest.axes)
         return not (identifiers(old_scan) ^ identifiers(new_scan)) & axes
-
-
-def variant_name(key: VariantKey) -> str:
-    return ",".join(f"{k}={v}" for k, v in key.values)
-
-
-def bundle_document(builds: dict[tuple[VariantKey, str], VariantBuild], manifest: Manifest):
-    """(programs part of manifest.json, {text hash: Unit}): the bundle, in memory.
-
-    Blobs are addressed by their exact text: after a comment-only edit the program (canonical
-    hash) stays the same, but the text and its line map are new, so errors map to the lines
-    the file has now.
-    """
-    blobs: dict = {}
-    programs: dict = {}
-    for (key, target), build in sorted(builds.items(), key=lambda kv: (str(kv[0][0]), kv[0][1])):
-        prog = manifest.programs[key.program]
-        entry = programs.setdefault(key.program, {
-            "stages": dict(sorted(prog.stages.items())),
-            "axes": {a.name: {"values": list(a.values), "default": a.default} for a in prog.axes},
-            "variants": {}})
-        stages = {}
-        for stage, unit in sorted(build.units.items()):
-            blobs.setdefault(unit.text_hash, unit)
-            stages[stage] = unit.text_hash
-        entry["variants"].setdefault(variant_name(key), {})[target] = {
-            "program": build.program_hash, "stages": stages}
-    return programs, blobs
-
-
-def write_bundle(builds: dict[tuple[VariantKey, str], VariantBuild], manifest: Manifest,
-                 out_dir: str) -> dict:
-    """Write the bundle; returns counts.  Files whose bytes are unchanged are not rewritten."""
-    root = manifest.root
-    programs, units = bundle_document(builds, manifest)
-    doc = {"format": "shaderkit-bundle/1", "targets": sorted({t for _, t in builds}),
-           "programs": programs}
-    os.makedirs(os.path.join(out_dir, "blobs"), exist_ok=True)
-    os.makedirs(os.path.join(out_dir, "origins"), exist_ok=True)
-    written = 0
-    for h, unit in units.items():
-        origin = unit.to_origin_json(lambda p: os.path.relpath(p, root))
-        written += _write_if_changed(os.path.join(out_dir, "blobs", h + ".glsl"), unit.text)
-        written += _write_if_changed(os.path.join(out_dir, "origins", h + ".json"),
-                                     json.dumps(origin, sort_keys=True, separators=(",", ":")) + "\n")
-    # new blobs, then the manifest, then stale blobs: a static server never lists a missing blob
-    written += _write_if_changed(os.path.join(out_dir, "manifest.json"),
-                                 json.dumps(doc, sort_keys=True, indent=1) + "\n")
-    for sub, suffix in (("blobs", ".glsl"), ("origins", ".json")):
-        for name in os.listdir(os.path.join(out_dir, sub)):
-            if name.endswith(suffix) and name[:-len(suffix)] not in units:
-                os.remove(os.path.join(out_dir, sub, name))  # stale from an earlier build
-    return {"variants": len(builds), "blobs": len(units), "files_written": written}
-
-
-def _write_if_changed(path: str, text: str) -> int:
-    data = text.encode("utf-8")
-    try:
-        with open(path, "rb") as fh:
-            if fh.read() == data:
-                return 0
-    except FileNotFoundError:
-        pass
-    tmp = path + ".tmp"
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-    os.replace(tmp, path)
-    return 1

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 
 from .diagnostics import Diagnostic, parse_log, remap
 from .errors import CompilerUnavailableError, UsageError
+from .unit import declared_version
 
 STAGES = ("vertex", "fragment", "geometry", "compute")
 EXTENSIONS = {"vertex": "vert", "fragment": "frag", "geometry": "geom", "compute": "comp"}
@@ -48,11 +49,9 @@ def _check_stages(units: dict) -> None:
         raise UsageError(f"unknown shader stage(s) {sorted(unknown)} (use {', '.join(STAGES)})")
 
 
-def _version_of(unit) -> tuple[int, bool]:
+def version_of(unit) -> tuple[int, bool]:
     """What the driver will see: the text's own #version first, then the unit's fields."""
-    if m := re.match(r"\s*#\s*version\s+(\d+)(?:\s+(es))?", unit.text):
-        return int(m[1]), bool(m[2]) or m[1] == "100"
-    return unit.version or (100 if unit.es else 110), bool(unit.es)
+    return declared_version(unit.text) or (unit.version or (100 if unit.es else 110), bool(unit.es))
 
 
 def partner_source(stage: str, version: int, es: bool) -> str:
@@ -206,7 +205,7 @@ class MesaCompiler:
 
     def _graphics(self, units: dict) -> CompileResult:
         sources = with_partner_stages({s: u.text for s, u in units.items()},
-                                      *_version_of(next(iter(units.values()))))
+                                      *version_of(next(iter(units.values()))))
         error, seconds = self._build(sources)
         if error is None:
             return CompileResult(True, [], seconds)
@@ -337,3 +336,42 @@ def compile_units(units: dict, backend: str = "mesa", **options) -> CompileResul
     if backend == "glslang":
         return GlslangCompiler(**options).compile(units)
     raise UsageError(f"unknown compiler backend {backend!r} (use 'mesa' or 'glslang')")
+
+
+_SUMMARY = re.compile(r"\d+ compilation errors?\.\s+No code generated\.|'' : compilation terminated"
+                      r"|Missing entry point")
+
+
+def drop_summaries(diags: list[Diagnostic]) -> list[Diagnostic]:
+    """glslang's closing lines repeat what the located errors say; keep them only if alone."""
+    located = [d for d in diags if d.line is not None and d.severity == "error"
+               and not _SUMMARY.search(d.message)]
+    return [d for d in diags if not (located and _SUMMARY.search(d.message))]
+
+
+class CompilerSet:
+    """The real compilers of a check, created on first use (one GL context per process):
+    gl330 on Mesa with glslang as a second opinion, es300 on glslang."""
+
+    def __init__(self):
+        self._mesa = self._glslang = None
+
+    def mesa(self):
+        if self._mesa is None:
+            self._mesa = MesaCompiler()
+        return self._mesa
+
+    def glslang(self):
+        if self._glslang is None:
+            self._glslang = GlslangCompiler()
+        return self._glslang
+
+    def compile(self, units: dict, target: str) -> list[Diagnostic]:
+        if target.startswith("es"):
+            return drop_summaries(self.glslang().compile(units).diagnostics)
+        diags = self.mesa().compile(units).diagnostics
+        if not any(d.severity == "error" for d in diags):
+            second = drop_summaries(self.glslang().compile(units).diagnostics)
+            diags += [replace(d, severity="warning", message=f"glslang (second opinion): {d.message}")
+                      for d in second if d.severity == "error"]
+        return diags

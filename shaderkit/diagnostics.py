@@ -42,6 +42,21 @@ class Diagnostic:
     included_from: tuple[tuple[str, int], ...] = ()
     injected: str | None = None
     source_text: str | None = None       # the line to show under the message
+    variants: tuple[str, ...] = ()       # check --variants: every variant sharing the program
+
+    def to_json(self) -> dict:
+        obj = asdict(self)
+        obj["included_from"] = [list(p) for p in self.included_from]
+        obj["variants"] = list(self.variants)
+        return obj
+
+    @classmethod
+    def from_json(cls, obj: dict) -> Diagnostic:
+        """Inverse of ``to_json`` (the check cache); unknown keys are an error."""
+        obj = dict(obj)
+        obj["included_from"] = tuple((p, n) for p, n in obj.get("included_from", ()))
+        obj["variants"] = tuple(obj.get("variants", ()))
+        return cls(**obj)
 
 
 # -- parsing ----------------------------------------------------------------------------
@@ -233,6 +248,10 @@ def format_json(diags: list[Diagnostic]) -> str:
         obj = asdict(d)
         obj["included_from"] = [{"path": p, "line": n} for p, n in d.included_from]
         obj["location"] = location(d)
+        if d.variants:
+            obj["variants"] = list(d.variants)
+        else:
+            del obj["variants"]      # only check --variants fills it
         objs.append(obj)
     return json.dumps(objs, indent=2)
 

@@ -53,6 +53,12 @@ class ShaderSourceError(ShaderkitError):
         return head + tail
 
 
+class ManifestError(ShaderSourceError, ValueError):
+    """The program manifest is malformed or names something that does not exist."""
+
+    exit_code = 2
+
+
 class PreprocessError(ShaderSourceError):
     """Malformed directive, bad conditional structure, bad expression."""
 

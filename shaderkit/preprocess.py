@@ -18,7 +18,6 @@ came from, so nothing needs to stay at its old position.
 
 from __future__ import annotations
 
-import gc
 import itertools
 import os
 import re
@@ -95,14 +94,9 @@ class Preprocessor:
                    unknown=(), decided: dict | None = None) -> Unit:
         """``decided``: values that decide conditionals but get no ``#define`` line, for names
         the flattened text does not use (the caller checks; the variant tree does)."""
-        # The walk allocates many small lists and frees none: collector passes are pure cost.
-        enabled = gc.isenabled()
-        gc.disable()
-        try:
-            return _Walk(self, path, defines or {}, target, unknown, decided or {}).run()
-        finally:
-            if enabled:
-                gc.enable()
+        # No gc.disable() here: it is process-wide (the server's other threads) and measured
+        # to buy nothing (benchmarks/RESULTS.md).
+        return _Walk(self, path, defines or {}, target, unknown, decided or {}).run()
 
 
 def preprocess(path, *, include_dirs=(), defines=None, target=None, unknown=(),

@@ -26,18 +26,15 @@ import re
 import tomllib
 from dataclasses import dataclass, field
 
-from .errors import ShaderSourceError, Site
+from .errors import ManifestError, Site
 from .preprocess import check_define_name, parse_target
+from .variant_sets import ManifestSites, SceneModel, parse_scene_model
+
+__all__ = ["Axis", "Manifest", "ManifestError", "Program", "load_manifest", "parse_manifest"]
 
 STAGES = ("vertex", "fragment", "geometry", "compute")
 STAGE_SUFFIX = {"vertex": ".vert", "fragment": ".frag", "geometry": ".geom", "compute": ".comp"}
 DEFAULT_TARGETS = ("gl330", "es300")
-
-
-class ManifestError(ShaderSourceError, ValueError):
-    """The program manifest is malformed or names something that does not exist."""
-
-    exit_code = 2
 
 
 @dataclass(frozen=True)
@@ -69,6 +66,7 @@ class Manifest:
     targets: tuple[str, ...]
     axes: dict[str, Axis]
     programs: dict[str, Program] = field(default_factory=dict)
+    scenes: SceneModel | None = None      # constraints, toggles and variant sets
 
     def stage_path(self, program: Program, stage: str) -> str:
         return os.path.join(self.root, program.stages[stage])
@@ -108,19 +106,24 @@ def load_manifest(path: str) -> Manifest:
     path = os.path.abspath(path)
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            raw = fh.read()
+        text = raw.decode("utf-8")
+        data = tomllib.loads(text)
     except OSError as err:
         raise ManifestError(f"cannot read {path}: {err.strerror}", None) from None
+    except UnicodeDecodeError as err:
+        raise ManifestError(f"cannot read {path}: not UTF-8 ({err.reason})", None) from None
     except tomllib.TOMLDecodeError as err:
         msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(err))
         raise ManifestError(f"malformed TOML: {msg}", _toml_site(path, err)) from None
-    return parse_manifest(data, path)
+    return parse_manifest(data, path, text)
 
 
-def parse_manifest(data: dict, path: str) -> Manifest:
+def parse_manifest(data: dict, path: str, text: str = "") -> Manifest:
+    """``text`` (the manifest's source) lets errors in constraints and sets name their line."""
     site = Site(path, 1)
     root = os.path.dirname(path)
-    unknown_keys = set(data) - {"targets", "axes", "programs"}
+    unknown_keys = set(data) - {"targets", "axes", "programs", "toggles", "sets"}
     if unknown_keys:
         raise ManifestError(f"unknown top-level key(s) {sorted(unknown_keys)}", site)
     targets = tuple(_str_list(data.get("targets", list(DEFAULT_TARGETS)), "targets", site))
@@ -158,6 +161,7 @@ def parse_manifest(data: dict, path: str) -> Manifest:
         if len(set(axis_names)) != len(axis_names):
             raise ManifestError(f"programs.{name}: an axis is listed twice", site)
         manifest.programs[name] = Program(name, stages, tuple(prog_axes))
+    manifest.scenes = parse_scene_model(data, axes, ManifestSites(path, text))
     return manifest
 
 
@@ -165,7 +169,7 @@ def _parse_axis(name, spec, targets, site) -> Axis:
     _checked(lambda: check_define_name(name), site)
     if not isinstance(spec, dict):
         raise ManifestError(f"axes.{name} must be a table", site)
-    extra = set(spec) - {"values", "default", "targets", "doc"}
+    extra = set(spec) - {"values", "default", "targets", "doc", "when"}
     if extra:
         raise ManifestError(f"axes.{name}: unknown key(s) {sorted(extra)}", site)
     values = spec.get("values")

@@ -19,6 +19,14 @@ _COMMENTS = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
 _CANON_TOKEN = re.compile(r"[A-Za-z_]\w*|\d[\w.]*|\.\d[\w.]*|\n|\S")
 _LINE_BREAKS = re.compile(r"\s*\n\s*")
 _IDENT = re.compile(r"[A-Za-z_]\w*")
+_VERSION = re.compile(r"\s*#\s*version\s+(\d+)(?:\s+(es))?")
+_LINE = re.compile(r"\s*#\s*line\s+(\d+)(?:\s+(\d+))?\s*$")
+
+
+def declared_version(text: str) -> tuple[int, bool] | None:
+    """(number, ES) of the ``#version`` a text starts with, as a driver reads it; else None."""
+    m = _VERSION.match(text)
+    return (int(m[1]), bool(m[2]) or m[1] == "100") if m else None
 
 
 @dataclass(frozen=True)
@@ -153,4 +161,34 @@ class Unit:
         obj["defines"] = dict(self.defines)
         obj["target"] = self.target
         return obj
+
+    @classmethod
+    def from_origin_json(cls, text: str, obj: dict) -> Unit:
+        """The inverse of ``to_origin_json`` for ``text``: same hashes, same ``locate``.
+
+        The text is all a reader has of the sources: ``sources`` holds the lines it copied,
+        ``files`` is empty.  Raises KeyError/TypeError/ValueError on a malformed ``obj``
+        (``shaderkit.bundle`` checks it first and names the problem).
+        """
+        omap = OriginMap.from_json_obj(obj)
+        version, es = declared_version(text) or (None, None)
+        lines = text.split("\n")[:-1] if text.endswith("\n") else text.split("\n")
+        define_lines, sources = {}, {}
+        for run in omap.runs:
+            if run.injected and run.injected.startswith("-D ") and run.instance < 0:
+                define_lines[run.injected[3:].split("=", 1)[0]] = run.out_start
+            elif run.injected is None and run.column_offset == 0 and run.instance >= 0:
+                src = sources.setdefault(omap.instances[run.instance].path, [])
+                end = run.src_start + run.count - 1
+                if len(src) < end:
+                    src.extend([""] * (end - len(src)))
+                src[run.src_start - 1:end] = lines[run.out_start - 1:run.out_start - 1 + run.count]
+        # only #line lines copied from a source are GLSL the driver honours
+        directives = tuple(LineDirective(k, int(d[1]), int(d[2]) if d[2] else None)
+                           for k, line in enumerate(lines, 1) if (d := _LINE.match(line))
+                           and (o := omap.origin(k)) is not None and o.injected is None)
+        top = omap.instances[0].path if omap.instances else "<revision text>"
+        defines = {str(k): str(v) for k, v in (obj.get("defines") or {}).items()}
+        return cls(text, omap, top, obj.get("target"), version, es, defines, {}, frozenset(),
+                   sources=sources, line_directives=directives, define_lines=define_lines)
 

@@ -14,8 +14,6 @@ stage never tests does not multiply its work, its texts or its cache entries.
 from __future__ import annotations
 
 import hashlib
-import itertools
-import math
 import os
 from dataclasses import dataclass
 
@@ -87,12 +85,17 @@ class VariantResolver:
         self.manifest.check_defines(values, program)
         full = {a.name: a.default for a in program.axes}
         full.update({k: int(str(v), 0) for k, v in values.items()})
+        self.manifest.scenes.check_key(program.name, full)
         return VariantKey.of(program.name, full)
 
     def all_keys(self, program: Program) -> list[VariantKey]:
-        names = [a.name for a in program.axes]
-        return [VariantKey.of(program.name, dict(zip(names, combo)))
-                for combo in itertools.product(*(a.values for a in program.axes))]
+        """The full matrix: every assignment of the program's axes that its constraints allow."""
+        return [VariantKey.of(program.name, values) for values in self.manifest.scenes.valid_keys(list(program.axes))]
+
+    def reachable_keys(self, program: Program, sets=None) -> list[VariantKey]:
+        """The keys the manifest's variant sets (or the given ones) and toggles reach."""
+        return [VariantKey.of(program.name, values)
+                for values in self.manifest.scenes.reachable(list(program.axes), sets)]
 
     # -- resolution ----------------------------------------------------------------------
     # Memo keys name the stage FILE, not the program: a text depends only on the file, the
@@ -253,7 +256,7 @@ def analyse_program(resolver: VariantResolver, program: Program, targets=None) -
     the work follows the number of distinct stage texts (about one scan each), not of keys.
     """
     targets = targets or resolver.manifest.targets
-    key_count = math.prod(len(a.values) for a in program.axes)
+    key_count = resolver.manifest.scenes.count_valid(list(program.axes))
     programs, texts, effective, per_target = set(), set(), set(), {}
     for target in targets:
         walk = _JointWalk(resolver, program, target)

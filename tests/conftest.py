@@ -15,6 +15,25 @@ def unavailable(reason: str):
     pytest.skip(reason)
 
 
+# markers (pyproject.toml) given by the fixtures a test uses, directly or through others
+FIXTURE_MARKERS = {
+    "gl": {"gl_context"},
+    "data": {"austria_dem_path", "alpine_tiles"},
+    "browser": {"browser"},
+}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        used = set(getattr(item, "fixturenames", ()))
+        for marker, fixtures in FIXTURE_MARKERS.items():
+            if used & fixtures:
+                item.add_marker(marker)
+        callspec = getattr(item, "callspec", None)  # the compiler chosen by request.getfixturevalue
+        if callspec is not None and callspec.params.get("backend") == "mesa":
+            item.add_marker("gl")
+
+
 @pytest.fixture(scope="session")
 def gl_context():
     from shaderkit.errors import CompilerUnavailableError

@@ -27,20 +27,15 @@ depth 0 (w = infinity).
 
 from __future__ import annotations
 
-import ctypes
 import math
-from contextlib import contextmanager
 
 import numpy as np
 
-from .gl_context import gl_function, screen_texture
+from .gl_context import screen_texture
+from .rawgl import DepthGL
 
-GL_LOWER_LEFT = 0x8CA1
-GL_NEGATIVE_ONE_TO_ONE = 0x935E
-GL_ZERO_TO_ONE = 0x935F
 GL_NONE = 0
 GL_COLOR_ATTACHMENT0 = 0x8CE0
-GL_COLOR = 0x1800
 COMPACT_LAYOUT = (("albedo", 3, "f1"), ("normal", 2, "u2"), ("distance", 1, "u4"))
 BYTES_PER_PIXEL = {"original": 3 + 16 + 4 + 4 + 4, "compact": 3 + 4 + 4 + 4}
 
@@ -100,34 +95,6 @@ def reconstruct_positions(camera, depth: np.ndarray, far: float | None = None) -
     out = np.concatenate([pos, np.linalg.norm(pos, axis=-1, keepdims=True)], -1)
     out[d <= 0] = (0.0, 0.0, 0.0, -1.0)
     return out
-
-
-class DepthGL:
-    """glClipControl and glDrawBuffers through eglGetProcAddress (moderngl has neither)."""
-
-    def __init__(self):
-        fn = gl_function
-
-        u = ctypes.c_uint
-        self._clip_control = fn("glClipControl", u, u)
-        self._draw_buffers = fn("glDrawBuffers", ctypes.c_int, ctypes.POINTER(u))
-        self._clear_uiv = fn("glClearBufferuiv", u, ctypes.c_int, ctypes.POINTER(ctypes.c_uint * 4))
-
-    @contextmanager
-    def zero_to_one(self):
-        self._clip_control(GL_LOWER_LEFT, GL_ZERO_TO_ONE)
-        try:
-            yield
-        finally:
-            self._clip_control(GL_LOWER_LEFT, GL_NEGATIVE_ONE_TO_ONE)
-
-    def draw_buffers(self, buffers) -> None:
-        data = (ctypes.c_uint * len(buffers))(*buffers)
-        self._draw_buffers(len(buffers), data)
-
-    def clear_uint(self, draw_buffer: int) -> None:
-        data = (ctypes.c_uint * 4)(0, 0, 0, 0)
-        self._clear_uiv(GL_COLOR, draw_buffer, ctypes.byref(data))
 
 
 class CompactGBuffer:

@@ -110,7 +110,8 @@ class Pipeline:
     # -- programs ------------------------------------------------------------------------------
     def programs_for(self, settings: RenderSettings) -> dict:
         """Handles for the programs this frame runs (compiled on first use only)."""
-        values = settings.axis_values()
+        # an axis whose constraint fails is at its default: the same program, one cache entry
+        values = self.cache.manifest.scenes.normalize(settings.axis_values())
 
         def get(name, **extra):
             if name in self.overrides:

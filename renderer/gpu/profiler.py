@@ -1,4 +1,4 @@
-"""Frame profiler: the original's timers (TimerManager) over our pipeline, and ``cli.py profile``.
+"""Frame profiler: the original's timers (TimerManager) over our pipeline (``cli.py profile``).
 
 ::
 
@@ -17,17 +17,11 @@ the CPU does not, so there the GPU group is CPU time around ``ctx.finish()`` per
 
 from __future__ import annotations
 
-import argparse
-import ctypes
-import json
-import sys
 import time
 from collections import deque
 from contextlib import contextmanager
 
-from shaderkit.errors import ShaderkitError, UsageError
-
-from .gl_context import gl_function
+from .rawgl import TimerQueries
 
 HISTORY_FRAMES = 240
 AVERAGE_WEIGHT = 1.0 / 60.0
@@ -36,8 +30,6 @@ TOTAL_TIMERS = ("gpu_total", "cpu_total")
 STAGE_TIMERS = {"atmosphere": "atmosphere", "shadows": "shadowmap", "geometry": "tiles",
                 "ssao": "ssao", "compose": "compose"}  # pipeline stage -> original timer
 GL_TIMESTAMP = 0x8E28
-GL_QUERY_RESULT = 0x8866
-GL_QUERY_RESULT_AVAILABLE = 0x8867
 
 
 def is_software_renderer(ctx) -> bool:
@@ -101,41 +93,6 @@ class _QueryBank:
         return out, ready
 
 
-class _TimerQueryGL:
-    def __init__(self):
-        u, p = ctypes.c_uint, ctypes.c_void_p
-        fn = gl_function
-
-        self._gen = fn("glGenQueries", ctypes.c_int, p)
-        self._delete = fn("glDeleteQueries", ctypes.c_int, p)
-        self.query_counter = fn("glQueryCounter", u, u)
-        self._get_iv = fn("glGetQueryObjectiv", u, u, p)
-        self._get_ui64v = fn("glGetQueryObjectui64v", u, u, p)
-        self.made: list[int] = []
-
-    def new_query(self) -> int:
-        q = ctypes.c_uint()
-        self._gen(1, ctypes.byref(q))
-        self.made.append(q.value)
-        return q.value
-
-    def available(self, q: int) -> bool:
-        v = ctypes.c_int()
-        self._get_iv(q, GL_QUERY_RESULT_AVAILABLE, ctypes.byref(v))
-        return bool(v.value)
-
-    def result(self, q: int) -> int:
-        v = ctypes.c_uint64()
-        self._get_ui64v(q, GL_QUERY_RESULT, ctypes.byref(v))
-        return v.value
-
-    def release(self) -> None:
-        if self.made:
-            ids = (ctypes.c_uint * len(self.made))(*self.made)
-            self._delete(len(self.made), ids)
-            self.made = []
-
-
 class FrameProfiler:
     """Timers for a run of frames; ``gpu=None`` picks GPU queries unless on a software renderer
     (``gpu=True`` forces them there: the mechanics can be tested, the numbers mean nothing)."""
@@ -155,7 +112,7 @@ class FrameProfiler:
         self.dropped = 0       # GPU banks not ready when read (never waited for)
         self.frames = 0
         self._in_frame = False
-        self._gl = _TimerQueryGL() if self.gpu else None
+        self._gl = TimerQueries() if self.gpu else None
         self._banks = [_QueryBank(self._gl), _QueryBank(self._gl)] if self.gpu else []
 
     def _timer(self, name: str, group: str) -> Timer:
@@ -297,58 +254,3 @@ def write_chart(summary: dict, path: str) -> None:
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
     fig.savefig(path)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from shaderkit.renderer.render import add_arguments as render_arguments
-
-    render_arguments(parser)
-    parser.add_argument("--frames", type=int, default=60, metavar="N", help="timed frames (1..10000)")
-    parser.add_argument("--warmup", type=int, default=2, metavar="N",
-                        help="untimed frames first (compiles, uploads; on llvmpipe one was not enough)")
-    parser.add_argument("--json", action="store_true", help="print the timers as JSON")
-    parser.set_defaults(out="profile.png")
-
-
-def run(args) -> int:
-    from shaderkit.renderer.render import build_scene
-
-    from .gl_context import create_context
-
-    if not 1 <= args.frames <= 10000 or not 0 <= args.warmup <= 100:
-        raise UsageError("--frames must be 1..10000 and --warmup 0..100")
-    if args.overlay == "all":
-        raise UsageError("profile renders one overlay: give --overlay NAME")
-    source, _, camera, settings = build_scene(args)
-    ctx = create_context()
-    profiler = FrameProfiler(ctx)
-    pipeline = profiled_pipeline(ctx, source, profiler)
-    try:
-        profile_frames(pipeline, profiler, camera, settings, args.frames, args.warmup)
-        if ctx.error != "GL_NO_ERROR":
-            raise ShaderkitError(f"GL error after profiling: {ctx.error}")
-    finally:
-        pipeline.release()
-        profiler.release()
-        ctx.release()
-    summary = profiler.summary()
-    try:
-        write_chart(summary, args.out)
-    except OSError as err:
-        raise ShaderkitError(f"cannot write {args.out}: {err.strerror or err}") from None
-    print(json.dumps(summary, indent=2) if args.json else format_table(summary))
-    print(f"profile: wrote {args.out}", file=sys.stderr)
-    return 0
-
-
-def cli_main(argv=None) -> int:
-    """``cli.py profile [render options] [--frames N] [--json]`` (argv list or parsed Namespace)."""
-    if not isinstance(argv, argparse.Namespace):
-        parser = argparse.ArgumentParser(prog="shaderkit profile", description=__doc__.split("\n")[0])
-        add_arguments(parser)
-        argv = parser.parse_args(argv)
-    try:
-        return run(argv)
-    except ShaderkitError as err:
-        print(f"shaderkit profile: error: {err}", file=sys.stderr)
-        return err.exit_code

@@ -2,57 +2,23 @@
 to the renderer's ``ProgramCache`` at a frame boundary (``HotReload``).
 
 A blob is a flattened text and its origin map (``origins/<hash>.json``, paths relative to the
-shader root); ``unit_from_blob`` rebuilds the ``Unit`` the server built, so its canonical hash,
-its program hash and every mapped line equal the server's.  ``compile_revision`` compiles
-through moderngl on the calling thread (GL contexts are thread-bound) and keeps the raw driver
-log for ``POST /diagnostics`` beside the locally mapped diagnostics.
+shader root); ``shaderkit.bundle.unit_from_blob`` rebuilds the ``Unit`` the server built, so its
+canonical hash, its program hash and every mapped line equal the server's.
+``compile_revision`` compiles through moderngl on the calling thread (GL contexts are
+thread-bound) and keeps the raw driver log for ``POST /diagnostics`` beside the locally mapped
+diagnostics.
 """
 
 from __future__ import annotations
 
-import re
 import time
 from dataclasses import dataclass, field
 
-from shaderkit.compilers import MesaCompiler, _version_of, link_program, with_partner_stages
+from shaderkit.bundle import unit_from_blob, variant_name
+from shaderkit.compilers import MesaCompiler, link_program, version_of, with_partner_stages
 from shaderkit.diagnostics import Diagnostic, format_text
-from shaderkit.origin import OriginMap
-from shaderkit.unit import LineDirective, Unit
 
-_VERSION = re.compile(r"\s*#\s*version\s+(\d+)(?:\s+(es))?")
-_LINE = re.compile(r"\s*#\s*line\s+(\d+)(?:\s+(\d+))?\s*$")
-
-
-def unit_from_blob(text: str, origin: dict | None) -> Unit:
-    """The ``Unit`` of a served text; without an origin map, lines map to the text itself."""
-    m = _VERSION.match(text)
-    version, es = (int(m[1]), bool(m[2]) or m[1] == "100") if m else (None, None)
-    lines = text.split("\n")[:-1] if text.endswith("\n") else text.split("\n")
-    if origin is None:
-        omap = OriginMap()
-        omap.add_instance("<revision text>", None, 0)
-        omap.add_source(0, 1, len(lines))
-        return Unit(text, omap, "<revision text>", None, version, es, {}, {}, frozenset())
-    omap = OriginMap.from_json_obj(origin)
-    define_lines, sources = {}, {}
-    for run in omap.runs:
-        if run.injected and run.injected.startswith("-D ") and run.instance < 0:
-            define_lines[run.injected[3:].split("=", 1)[0]] = run.out_start
-        elif run.injected is None and run.column_offset == 0 and run.instance >= 0:
-            # the served text is the only copy of the sources a client has: rebuild their lines
-            path = omap.instances[run.instance].path
-            src = sources.setdefault(path, [])
-            end = run.src_start + run.count - 1
-            if len(src) < end:
-                src.extend([""] * (end - len(src)))
-            src[run.src_start - 1:end] = lines[run.out_start - 1:run.out_start - 1 + run.count]
-    directives = tuple(LineDirective(k, int(d[1]), int(d[2]) if d[2] else None)
-                       for k, line in enumerate(lines, 1) if (d := _LINE.match(line))
-                       and (o := omap.origin(k)) is not None and o.injected is None)
-    top = omap.instances[0].path if omap.instances else "<revision text>"
-    defines = {str(k): str(v) for k, v in (origin.get("defines") or {}).items()}
-    return Unit(text, omap, top, origin.get("target"), version, es, defines, {}, frozenset(),
-                sources=sources, line_directives=directives, define_lines=define_lines)
+__all__ = ["CompiledVariant", "HotReload", "compile_revision", "unit_from_blob"]
 
 
 @dataclass
@@ -88,7 +54,7 @@ def compile_revision(revision, ctx, target: str = "gl330", *, keep: bool = False
         if hit is None:
             units = revision.units(entry["stages"])
             texts = with_partner_stages({s: u.text for s, u in units.items()},
-                                        *_version_of(next(iter(units.values()))))
+                                        *version_of(next(iter(units.values()))))
             start = time.perf_counter()
             try:
                 prog = link_program(ctx, texts)
@@ -132,7 +98,7 @@ class HotReload:
         cache.reload(by_hash, keys, revision=rev.number)
         report = cache.swap()
         self.revision = rev
-        named = {(k.program, _variant_name(k)): k for k in keys}
+        named = {(k.program, variant_name(k)): k for k in keys}
         results = []
         for program, variant, _ in rev.variants(cache.target):
             key = named.get((program, variant))
@@ -142,7 +108,3 @@ class HotReload:
                 results.append(CompiledVariant(program, variant, cache.target, True, "", []))
         self.client.report(rev, results, ctx=cache.ctx, log=False)   # the cache logs, once
         return report
-
-
-def _variant_name(key) -> str:
-    return ",".join(f"{k}={v}" for k, v in key.values)

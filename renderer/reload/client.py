@@ -23,16 +23,17 @@ from __future__ import annotations
 import asyncio
 import email.utils
 import hashlib
-import json
 import logging
 import threading
 import time
 from dataclasses import dataclass, field
 from typing import Mapping
 
+from shaderkit import bundle
+from shaderkit.bundle import BundleError, unit_from_blob
 from shaderkit.unit import Unit
 
-from .apply import CompiledVariant, HotReload, compile_revision, unit_from_blob
+from .apply import CompiledVariant, HotReload, compile_revision
 
 __all__ = ["ReloadClient", "Revision", "HotReload", "compile_revision", "CompiledVariant",
            "unit_from_blob", "RevisionError"]
@@ -43,7 +44,8 @@ RECENT_S = 2.0              # a file this fresh may change again within its mtim
 
 
 class RevisionError(Exception):
-    """A response that cannot be part of a complete revision (bad status, hash mismatch)."""
+    """A response that cannot be part of a complete revision (bad status, hash mismatch,
+    a malformed manifest or origin map: ``BundleError``'s text)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,16 +66,14 @@ class Revision:
 
     def variants(self, target: str):
         """(program, variant name, {"program": hash, "stages": {stage: text hash}}) at ``target``."""
-        for name, entry in sorted(self.manifest.get("programs", {}).items()):
-            for variant, targets in sorted(entry["variants"].items()):
-                if target in targets:
-                    yield name, variant, targets[target]
+        return bundle.variants(self.manifest, target)
 
     def unit(self, text_hash: str) -> Unit:
         unit = self._units.get(text_hash)
         if unit is None:
             unit = self._units[text_hash] = unit_from_blob(self.texts[text_hash],
-                                                           self.origins.get(text_hash))
+                                                           self.origins.get(text_hash),
+                                                           bundle.origin_path(text_hash))
         return unit
 
     def units(self, stages: Mapping[str, str]) -> dict[str, Unit]:
@@ -81,12 +81,9 @@ class Revision:
 
     def reload_args(self, target: str):
         """``ProgramCache.reload``'s arguments: ({program hash: {stage: Unit}}, {VariantKey: hash})."""
-        from shaderkit.variants import VariantKey
-
         by_hash, keys = {}, {}
         for program, variant, entry in self.variants(target):
-            values = dict(kv.split("=") for kv in variant.split(",")) if variant else {}
-            keys[VariantKey.of(program, values)] = entry["program"]
+            keys[bundle.variant_key(program, variant)] = entry["program"]
             by_hash.setdefault(entry["program"], self.units(entry["stages"]))
         return by_hash, keys
 
@@ -327,11 +324,9 @@ class ReloadClient:
 
     def _parse(self, body: bytes, resp) -> dict:
         try:
-            doc = json.loads(body)
-        except ValueError as err:
-            raise RevisionError(f"{resp.url.path} is not JSON: {err}") from None
-        if not isinstance(doc, dict) or not isinstance(doc.get("programs"), dict):
-            raise RevisionError(f"{resp.url.path} is not a shaderkit bundle manifest")
+            doc = bundle.read_manifest(body, resp.url.path)
+        except BundleError as err:
+            raise RevisionError(str(err)) from None
         self.stats.manifests += 1
         if self.static is None:
             self.static = "X-Shaderkit-Epoch" not in resp.headers and "epoch" not in doc
@@ -344,17 +339,18 @@ class ReloadClient:
 
     async def _complete(self, session, doc: dict, received: float) -> None:
         """Fetch what the manifest names and is not held; publish the complete revision."""
-        hashes = set()
-        for entry in doc["programs"].values():
-            for targets in entry.get("variants", {}).values():
-                for target, v in targets.items():
-                    if self.targets is None or target in self.targets:
-                        hashes.update(v["stages"].values())
+        hashes = bundle.text_hashes(doc, self.targets)
         missing = sorted(h for h in hashes if h not in self._texts)
         lost = sorted(h for h in hashes if self.want_origins and h not in self._origins)
         sem = asyncio.Semaphore(8)
         await asyncio.gather(*(self._fetch(session, sem, h, "blob") for h in missing),
                              *(self._fetch(session, sem, h, "origin") for h in lost))
+        for h in lost:   # fetched apart from its text: check they belong together
+            try:
+                bundle.read_origin(self._origins[h], f"origin map {h[:12]}", self._texts[h])
+            except BundleError as err:
+                del self._origins[h]
+                raise RevisionError(str(err)) from None
         self._note_errors(doc)
         if self.static:
             number, epoch = (self.current.number + 1 if self.current else 1), "static"
@@ -377,24 +373,22 @@ class ReloadClient:
         import aiohttp
 
         if self.static:
-            path = f"/blobs/{digest}.glsl" if kind == "blob" else f"/origins/{digest}.json"
+            path = "/" + (bundle.blob_path(digest) if kind == "blob" else bundle.origin_path(digest))
         else:
             path = f"/{kind}/{digest}"
         async with sem, session.get(self.base + path, timeout=aiohttp.ClientTimeout(total=self.timeout)) as resp:
             if resp.status != 200:
                 raise RevisionError(f"GET {path} answered {resp.status}")
             data = await resp.read()
-        if kind == "blob":
-            if hashlib.sha256(data).hexdigest() != digest:
-                raise RevisionError(f"blob {digest[:12]} does not hash to its name (torn or corrupt)")
-            self._texts[digest] = data.decode("utf-8")
-            self.stats.blobs += 1
-        else:
-            try:
-                self._origins[digest] = json.loads(data)
-            except ValueError as err:
-                raise RevisionError(f"origin map {digest[:12]} is not JSON: {err}") from None
-            self.stats.origins += 1
+        try:
+            if kind == "blob":
+                self._texts[digest] = bundle.read_blob(digest, data)
+                self.stats.blobs += 1
+            else:
+                self._origins[digest] = bundle.read_origin(data, f"origin map {digest[:12]}")
+                self.stats.origins += 1
+        except BundleError as err:
+            raise RevisionError(str(err)) from None
 
     async def _send_reports(self, session) -> None:
         import aiohttp

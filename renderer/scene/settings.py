@@ -6,10 +6,13 @@ fields (the UBO, kept in step so either kind of shader reads the same scene).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
+from shaderkit.programs import load_manifest
 from shaderkit.renderer.errors import UsageError
+from shaderkit.resources import bundled_manifest
 
 # name -> OVERLAY_MODE (REFERENCE.md section 6)
 OVERLAYS = {
@@ -19,24 +22,58 @@ OVERLAYS = {
 OVERLAY_NAMES = {v: k for k, v in OVERLAYS.items()}
 CURTAIN_MODES = {"off": 0, "normal": 1, "highlight": 2, "hide_surface": 3}
 SORT_MODES = ("sw_corner", "nearest", "off")
-SSAO_KERNELS = (8, 16, 32, 64)
 SSAO_METHODS = {"kernel": 0, "horizon": 1}
-SHADOW_RAY_STEPS = (32, 64, 128)
-HEIGHT_LINE_MODES = {"off": 0, "original": 1, "true": 2}
-# named effect setups (``render --ssao NAME`` / ``--shadows NAME``): the original, its bugs fixed,
-# and the measured best alternative (benchmarks/RESULTS.md, bench effects)
-SSAO_SETUPS = {
-    "original": {},
-    "fixed": {"ssao_blur_fix": True, "ssao_sample_guard": True, "ssao_blur_sky": True},
-    "horizon": {"ssao_method": "horizon", "ssao_kernel": 16, "ssao_half_res": True, "ssao_blur_fix": True,
-                "ssao_blur_sky": True},
+
+# RenderSettings field <-> manifest axis: (field, field value -> axis value, axis value -> field value).
+# The values an axis allows come from shaders/programs.toml, never from here.
+_FLAG = (int, bool)
+AXIS_FIELDS = {
+    "OVERLAY_MODE": ("overlay", int, int), "OVERLAY_POSTSHADING": ("overlay_postshading",) + _FLAG,
+    "NORMAL_MODE": ("normal_mode", int, int), "CURTAIN_MODE": ("curtain_mode", int, int),
+    "OCTAHEDRAL_ENCODER": ("octahedral_encoder", int, int), "DISTANCE_ENCODING": ("distance_encoding", int, int),
+    "SSAO_ENABLED": ("ssao",) + _FLAG, "SSAO_KERNEL_SIZE": ("ssao_kernel", int, int),
+    "SSAO_BLUR_FIX": ("ssao_blur_fix",) + _FLAG,
+    "SSAO_METHOD": ("ssao_method", SSAO_METHODS.__getitem__, {v: k for k, v in SSAO_METHODS.items()}.__getitem__),
+    "SSAO_SAMPLE_FALLOFF": ("ssao_sample_falloff",) + _FLAG,
+    "SSAO_RESOLUTION": ("ssao_half_res", lambda half: 2 if half else 1, lambda v: v == 2),
+    "SSAO_SAMPLE_GUARD": ("ssao_sample_guard",) + _FLAG, "SSAO_BLUR_SKY": ("ssao_blur_sky",) + _FLAG,
+    "SSAO_HORIZON_REFINE": ("ssao_horizon_refine",) + _FLAG,
+    "CSM_ENABLED": ("csm",) + _FLAG, "SHADOW_CASCADES": ("shadow_cascades", int, int),
+    "CSM_FAR_FIX": ("csm_far_fix",) + _FLAG, "CSM_HORIZON_FIX": ("csm_horizon_fix",) + _FLAG,
+    "CSM_BIAS_FIX": ("csm_bias_fix",) + _FLAG, "SHADOW_RAYMARCH": ("raymarch_shadows",) + _FLAG,
+    "SHADOW_RAY_STEPS": ("shadow_ray_steps", int, int), "POSITION_FROM_DEPTH": ("compact_gbuffer",) + _FLAG,
+    "HEIGHT_LINES": ("height_lines", int, int),
 }
-SHADOW_SETUPS = {
-    "original": {"csm": True},
-    "fixed": {"csm": True, "csm_far_fix": True, "csm_horizon_fix": True, "csm_bias_fix": True,
-              "csm_skip_empty": True},
-    "raymarch": {"raymarch_shadows": True, "heightmap_size": 1024},
-}
+_LABELS = {"overlay": "overlay mode", "ssao_kernel": "SSAO kernel", "ssao_half_res": "SSAO half resolution",
+           "csm": "CSM", "shadow_ray_steps": "shadow ray steps"}
+PASS_AXES = ("SSAO_BLUR_DIRECTION",)   # set per pass by the pipeline, not by the scene
+
+
+@functools.lru_cache(maxsize=1)
+def scene_model():
+    """The shipped manifest's constraints, toggles and variant sets (shaders/programs.toml)."""
+    return load_manifest(str(bundled_manifest())).scenes
+
+
+def set_names(group: str) -> tuple[str, ...]:
+    """The variant sets of a group (``ssao``, ``shadows``, ``height_lines``), as the manifest lists them."""
+    return tuple(s.name for s in scene_model().sets.values() if s.group == group)
+
+
+def set_fields(group: str, name: str) -> dict:
+    """A variant set as RenderSettings field values: its axes, then its runtime parameters."""
+    model = scene_model()
+    chosen = model.sets.get(f"{group}.{name}")
+    if chosen is None:
+        raise UsageError(f"unknown {group} set {name!r}; valid: {', '.join(set_names(group))}")
+    fields = {AXIS_FIELDS[a][0]: AXIS_FIELDS[a][2](v) for a, v in chosen.values}
+    known = {f.name for f in dataclasses.fields(RenderSettings)}
+    for key, value in chosen.runtime:
+        if key not in known:
+            raise UsageError(f"{chosen.site}: set {chosen.qualified}: runtime parameter {key!r} is not a "
+                             f"render setting")
+        fields[key] = value
+    return fields
 
 
 def parse_overlay(text) -> int:
@@ -93,18 +130,15 @@ class RenderSettings:
     conf: dict = field(default_factory=dict)  # further shared_config overrides
 
     def __post_init__(self):
-        if self.overlay not in OVERLAY_NAMES:
-            raise UsageError(f"overlay mode {self.overlay} is not one of {sorted(OVERLAY_NAMES)}")
-        if self.normal_mode not in (0, 1):
-            raise UsageError(f"normal mode must be 0 or 1, got {self.normal_mode}")
-        if self.curtain_mode not in CURTAIN_MODES.values():
-            raise UsageError(f"curtain mode must be 0..3, got {self.curtain_mode}")
-        if self.ssao_kernel not in SSAO_KERNELS:
-            raise UsageError(f"SSAO kernel must be one of {SSAO_KERNELS}, got {self.ssao_kernel}")
         if self.ssao_method not in SSAO_METHODS:
             raise UsageError(f"unknown SSAO method {self.ssao_method!r}; valid: {', '.join(SSAO_METHODS)}")
-        if self.shadow_ray_steps not in SHADOW_RAY_STEPS:
-            raise UsageError(f"shadow ray steps must be one of {SHADOW_RAY_STEPS}, got {self.shadow_ray_steps}")
+        axes = scene_model().axes
+        for axis, (name, encode, _) in AXIS_FIELDS.items():
+            value = encode(getattr(self, name))
+            if value not in axes[axis].values:
+                label = _LABELS.get(name, name.replace("_", " "))
+                raise UsageError(f"{label} {getattr(self, name)!r} is not one of {axis}'s values "
+                                 f"{list(axes[axis].values)} (shaders/programs.toml)")
         if not 64 <= self.heightmap_size <= 8192:
             raise UsageError(f"heightmap size must be 64..8192, got {self.heightmap_size}")
         if not 1 <= self.shadow_cascades <= 4:
@@ -114,8 +148,6 @@ class RenderSettings:
         if not (isinstance(self.quality, (int, float)) and math.isfinite(self.quality)
                 and 0.0 < self.quality <= 16.0):
             raise UsageError(f"quality must be a number in (0, 16], got {self.quality!r}")
-        if int(self.height_lines) not in HEIGHT_LINE_MODES.values():
-            raise UsageError(f"height lines must be 0, 1 or 2, got {self.height_lines!r}")
         if not (math.isfinite(self.height_lines_interval) and self.height_lines_interval > 0
                 and self.height_lines_major_every >= 1 and 1.0 <= self.height_lines_width_px <= 16.0):
             raise UsageError("height lines: interval must be > 0 m, major-every >= 1, width 1..16 px")
@@ -136,22 +168,7 @@ class RenderSettings:
 
     def axis_values(self) -> dict[str, int]:
         """One value per manifest axis (a frame uses one value per axis for all programs)."""
-        return {
-            "OVERLAY_MODE": self.overlay, "OVERLAY_POSTSHADING": int(self.overlay_postshading),
-            "NORMAL_MODE": self.normal_mode, "CURTAIN_MODE": self.curtain_mode,
-            "OCTAHEDRAL_ENCODER": self.octahedral_encoder, "SSAO_ENABLED": int(self.ssao),
-            "DISTANCE_ENCODING": self.distance_encoding,
-            "SSAO_KERNEL_SIZE": self.ssao_kernel, "CSM_ENABLED": int(self.csm),
-            "SHADOW_CASCADES": self.shadow_cascades, "HEIGHT_LINES": int(self.height_lines),
-            "SSAO_BLUR_FIX": int(self.ssao_blur_fix), "SSAO_METHOD": SSAO_METHODS[self.ssao_method],
-            "SSAO_SAMPLE_FALLOFF": int(self.ssao_sample_falloff), "SSAO_RESOLUTION": 2 if self.ssao_half_res else 1,
-            "CSM_FAR_FIX": int(self.csm_far_fix),
-            "CSM_HORIZON_FIX": int(self.csm_horizon_fix), "CSM_BIAS_FIX": int(self.csm_bias_fix),
-            "SHADOW_RAYMARCH": int(self.raymarch_shadows),
-            "SHADOW_RAY_STEPS": self.shadow_ray_steps, "POSITION_FROM_DEPTH": int(self.compact_gbuffer),
-            "SSAO_SAMPLE_GUARD": int(self.ssao_sample_guard), "SSAO_BLUR_SKY": int(self.ssao_blur_sky),
-            "SSAO_HORIZON_REFINE": int(self.ssao_horizon_refine),
-        }
+        return {axis: encode(getattr(self, name)) for axis, (name, encode, _) in AXIS_FIELDS.items()}
 
     def height_line_uniforms(self) -> dict:
         """Uniforms of compose's HEIGHT_LINES 2 (no UBO field: the original has none)."""

@@ -14,17 +14,14 @@ is the measured improvement (see benchmarks/sun_bench.py).
 
 from __future__ import annotations
 
-import argparse
-import json
 import re
-import sys
 from dataclasses import dataclass
 from datetime import datetime, timedelta, timezone, tzinfo
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 import numpy as np
 
-from shaderkit.errors import ShaderkitError, UsageError
+from shaderkit.errors import UsageError
 
 ALGORITHMS = ("suncalc", "spa")
 _OFFSET = re.compile(r"(?:UTC)?([+-])(\d{2}):?(\d{2})?\Z")
@@ -341,59 +338,15 @@ def sun_position(when, lat, lon, *, tz=None, algorithm: str = "suncalc", altitud
     return SunPosition(az, zen, refraction(90.0 - zen, pressure, temp), algorithm)
 
 
-# --- cli.py sun LAT LON TIME ---------------------------------------------------------------
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("lat", type=float, help="latitude, degrees north")
-    parser.add_argument("lon", type=float, help="longitude, degrees east")
-    parser.add_argument("time", help="ISO 8601 time; with an offset (...Z, ...+01:00) or with --tz")
-    parser.add_argument("--tz", default=None, help="zone of a TIME without offset: "
-                        "IANA name (Europe/Vienna), UTC or +HH:MM")
-    parser.add_argument("--algorithm", choices=ALGORITHMS, default="suncalc",
-                        help="suncalc: the original's (default); spa: NREL SPA (~1e-5 deg)")
-    parser.add_argument("--altitude", type=float, default=0.0, help="observer metres (spa parallax)")
-    parser.add_argument("--pressure", type=float, default=1013.25, help="hPa, for refraction")
-    parser.add_argument("--temperature", type=float, default=12.0, help="deg C, for refraction")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-
-
-def run(args: argparse.Namespace) -> int:
-    instant = parse_time(args.time, args.tz)
-    pos = sun_position(instant, args.lat, args.lon, algorithm=args.algorithm,
-                       altitude=args.altitude, pressure_hpa=args.pressure,
-                       temperature_c=args.temperature)
-    res = {"utc": instant.astimezone(timezone.utc).isoformat().replace("+00:00", "Z"),
-           "local": instant.isoformat(), "lat": args.lat, "lon": args.lon,
-           "algorithm": pos.algorithm, "azimuth_deg": float(pos.azimuth),
-           "zenith_deg": float(pos.zenith), "apparent_zenith_deg": float(pos.apparent_zenith),
-           "elevation_deg": float(pos.elevation),
-           "apparent_elevation_deg": float(pos.apparent_elevation),
-           "refraction_deg": float(pos.refraction),
-           "light_dir": pos.light_dir().tolist(), "light_dir_apparent": pos.light_dir(True).tolist()}
-    if args.json:
-        print(json.dumps(res))
-        return 0
-    vec = ", ".join(f"{v:.6f}" for v in res["light_dir"])
-    print(f"time       {res['utc']} ({res['local']})\nalgorithm  {res['algorithm']}\n"
-          f"azimuth    {res['azimuth_deg']:.4f} deg (clockwise from north)\n"
-          f"zenith     {res['zenith_deg']:.4f} deg geometric, "
-          f"{res['apparent_zenith_deg']:.4f} apparent\n"
-          f"elevation  {res['elevation_deg']:.4f} deg geometric, "
-          f"{res['apparent_elevation_deg']:.4f} apparent (refraction {res['refraction_deg']:.4f})\n"
-          f"light_dir  ({vec}) from the geometric zenith, as the original")
-    return 0
-
-
-def cli_main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="shaderkit sun", description="sun angles and light direction")
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except ShaderkitError as err:
-        print(f"shaderkit sun: error: {err}", file=sys.stderr)
-        return err.exit_code
-
-
-if __name__ == "__main__":
-    sys.exit(cli_main())
+def sun_report(instant: datetime, lat: float, lon: float, **options) -> dict:
+    """What ``cli.py sun`` prints: the instant (UTC and local), angles and light directions, as
+    plain JSON values; ``options`` as for ``sun_position`` (algorithm, altitude, ...)."""
+    pos = sun_position(instant, lat, lon, **options)
+    return {"utc": instant.astimezone(timezone.utc).isoformat().replace("+00:00", "Z"),
+            "local": instant.isoformat(), "lat": lat, "lon": lon,
+            "algorithm": pos.algorithm, "azimuth_deg": float(pos.azimuth),
+            "zenith_deg": float(pos.zenith), "apparent_zenith_deg": float(pos.apparent_zenith),
+            "elevation_deg": float(pos.elevation),
+            "apparent_elevation_deg": float(pos.apparent_elevation),
+            "refraction_deg": float(pos.refraction),
+            "light_dir": pos.light_dir().tolist(), "light_dir_apparent": pos.light_dir(True).tolist()}

@@ -16,14 +16,11 @@ A missing key decodes to None; every malformed value is a ``UrlStateError``.
 
 from __future__ import annotations
 
-import argparse
 import base64
 import binascii
-import json
 import math
 import re
 import struct
-import sys
 import zlib
 from dataclasses import dataclass
 from datetime import datetime
@@ -32,7 +29,7 @@ from urllib.parse import quote, unquote
 
 import numpy as np
 
-from shaderkit.errors import ShaderkitError, UsageError
+from shaderkit.errors import UsageError
 from shaderkit.renderer.scene.ubo_blocks import SHARED_CONFIG
 
 KEYS = ("config", "campos", "lookat", "date", "quality")
@@ -310,61 +307,3 @@ def encode_query(state: UrlState) -> str:
     if state.quality is not None:
         parts.append("quality=" + _format_quality(state.quality))
     return "&".join(parts)
-
-
-# --- cli.py url decode|encode ----------------------------------------------------------------
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="url_command", required=True)
-    p = sub.add_parser("decode", help="print the scene state of a URL or query string")
-    p.add_argument("query", help="URL, ?query or query (quote it: it contains '&')")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
-    p = sub.add_parser("encode", help="print the query string of a scene state")
-    p.add_argument("--from-json", metavar="FILE", default=None,
-                   help="state as `url decode --json` prints it ('-': stdin); default: the "
-                        "original's default config only")
-
-
-def run(args: argparse.Namespace) -> int:
-    if args.url_command == "decode":
-        state = decode_query(args.query)
-        if args.json:
-            print(json.dumps(state.to_json()))
-            return 0
-        for key, value in state.to_json().items():
-            if isinstance(value, dict) and key == "config":
-                print("config:")
-                for name, v in value.items():
-                    print(f"  {name:<28} {v}")
-            else:
-                print(f"{key + ':':<8} {'(absent)' if value is None else value}")
-        return 0
-    if args.from_json is None:
-        state = UrlState(config=default_config())
-    else:
-        try:
-            if args.from_json == "-":
-                obj = json.load(sys.stdin)
-            else:
-                with open(args.from_json, encoding="utf-8") as fh:
-                    obj = json.load(fh)
-        except (OSError, ValueError) as err:
-            raise UsageError(f"cannot read {args.from_json}: {err}") from None
-        state = UrlState.from_json(obj)
-    print(encode_query(state))
-    return 0
-
-
-def cli_main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="shaderkit url", description="scene state in the URL")
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except ShaderkitError as err:
-        print(f"shaderkit url: error: {err}", file=sys.stderr)
-        return err.exit_code
-
-
-if __name__ == "__main__":
-    sys.exit(cli_main())

@@ -1,16 +1,17 @@
 """Fixtures for the renderer's data-layer tests: the shared real data and the embedded DEM.
 
-``../shared/data`` (relative to the project root) is optional: tests that need it skip with the
-reason when it is absent.  The embedded DEM ships with matplotlib; without it those tests skip
-locally and fail under CI=true (where it must be installed).
+``../shared/data`` (relative to the project root) and the embedded DEM (shipped with matplotlib)
+are optional locally: tests that need one skip with the reason when it is absent; under CI=true
+they fail instead (``unavailable``).  Tests using the data fixtures are marked ``data``.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
+
+from tests.conftest import unavailable
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
@@ -20,7 +21,7 @@ ALPINE_TILES = SHARED_DATA / "alpine_tiles"
 
 def _need(path: Path) -> Path:
     if not path.exists():
-        pytest.skip(f"real terrain data not available: {path} is absent (../shared/data is optional)")
+        unavailable(f"real terrain data not available: {path} is absent (../shared/data)")
     return path
 
 
@@ -56,6 +57,4 @@ def jacksboro():
     try:
         return load_jacksboro()
     except EmbeddedDemUnavailableError as err:
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"{err} (required when CI=true)", pytrace=False)
-        pytest.skip(str(err))
+        unavailable(str(err))

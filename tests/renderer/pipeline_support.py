@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+PROJECT = Path(__file__).resolve().parents[2]
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
 OUTPUT_DIR = Path(__file__).resolve().parents[1] / "output"
 REGENERATE = os.environ.get("SHADERKIT_REGEN_GOLDENS") == "1"
@@ -140,10 +141,10 @@ def analytic_dem(f, lat0: float, lon0: float, half_lon: float, half_lat: float, 
 # the shadow methods the analytic-scene tests judge: the CSM with every named fix (render
 # --shadows fixed, at a 2048 map), and the ray march at a 1024 heightmap
 def _fixed_shadows():
-    from shaderkit.renderer.scene.settings import SHADOW_SETUPS
+    from shaderkit.renderer.scene.settings import set_fields
 
-    return {"csm": {**SHADOW_SETUPS["fixed"], "shadow_map_size": 2048},
-            "raymarch": {**SHADOW_SETUPS["raymarch"], "heightmap_size": 1024}}
+    return {"csm": {**set_fields("shadows", "fixed"), "shadow_map_size": 2048},
+            "raymarch": {**set_fields("shadows", "raymarch"), "heightmap_size": 1024}}
 
 
 SHADOW_METHODS = _fixed_shadows()

@@ -11,6 +11,7 @@ from shaderkit.renderer.errors import DemCrsError, DemFormatError, DemNotFoundEr
 from shaderkit.renderer.terrain.dem import dem_from_arrays, open_dem, read_geotiff, read_npz
 from shaderkit.renderer.terrain.demtiles import DemTileSource, fill_nodata, native_zoom
 from shaderkit.renderer.terrain.geo import TileId, tile_for_lonlat, tile_lonlat_bounds
+from tests.conftest import unavailable
 
 GLOCKNER = (12.694470292406267, 47.07386676653372)  # lon, lat; summit 3798 m
 
@@ -139,7 +140,7 @@ def test_jacksboro_keys_really_are_swapped():
     try:
         path = jacksboro_path()
     except SourceReadError as err:
-        pytest.skip(str(err))
+        unavailable(str(err))
     with np.load(path) as raw:
         # verified, not assumed: 'ymin' is the north edge, and the spans are cell edges
         assert float(raw["ymin"]) > float(raw["ymax"])

@@ -402,6 +402,7 @@ def _canyon_params():
         yield pytest.param(name, "steep", marks=pytest.mark.xfail(reason=reason, strict=True), id=f"steep-{name}")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, canyon", list(_canyon_params()))
 def test_horizon_ao_on_a_canyon_floor_matches_truth_and_closed_form(gl_ok, canyons, canyon_view, name, canyon):
     """Horizon-slice AO on the floor of a long canyon seen straight down (depth H, rims W apart)

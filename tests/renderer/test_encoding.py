@@ -69,6 +69,7 @@ def test_tiny_non_normalised_and_degenerate_input():
     assert octahedral_encode(np.zeros((2, 5, 3))).shape == (2, 5, 2)
 
 
+@pytest.mark.slow
 def test_full_sphere_error_of_the_correct_encoder():
     v = fibonacci_sphere(1_000_000)
     err = angle_deg(v, octahedral_decode(octahedral_encode(v)))

@@ -177,6 +177,7 @@ def test_sun_above_the_flank_casts_no_ground_shadow():
     assert not cast_shadow(hf, _on(hf, d, 0.0), 270.0, 35.0).any()
 
 
+@pytest.mark.slow
 def test_ao_error_falls_as_directions_and_step_refine(bumps):
     rng = np.random.default_rng(3)
     pts = _on(bumps, *rng.uniform(-600, 600, (2, 300)))

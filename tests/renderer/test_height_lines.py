@@ -269,6 +269,7 @@ def strip_widths(cover, height, spacing, offset=0.0, half=4.0, margin=3) -> dict
     return widths
 
 
+@pytest.mark.slow
 def test_true_variant_width_on_planes_slopes_1_to_80_deg_100m_to_20km(gl_context, shared_cache, gl_ok):  # noqa: F811
     """HEIGHT_LINES 2: +-0.25 px of 1.5 px (minor) and 3 px (major) on every (latitude, slope,
     distance) of the grid (3 x 5 x 4, each with the 4000 m line major and minor) except 1 deg at

@@ -10,6 +10,7 @@ from shaderkit.renderer.contact_sheet import contact_sheet
 from shaderkit.renderer.scene.settings import OVERLAY_NAMES, RenderSettings
 
 from .pipeline_support import (  # noqa: F401
+    PROJECT,
     SMALL,
     check_golden,
     default_camera,
@@ -22,6 +23,7 @@ from .pipeline_support import (  # noqa: F401
 pytestmark = pytest.mark.usefixtures("gl_ok")
 
 OVERLAY_SIZE = (128, 72)
+UBER_DIR = PROJECT / "benchmarks" / "uber"  # shader files only: tests import nothing from there
 
 
 def test_gbuffer_attachments_have_the_original_formats(embedded_pipeline):
@@ -229,11 +231,11 @@ def test_picking_with_the_unlimited_encoding_beyond_the_originals_range(gl_conte
 def test_benchmark_uber_shaders_match_the_variants(embedded_pipeline, settings):
     """The renderer benchmark's baseline (run-time branches on shared_config) must draw the same
     image as the meta-compiled variant, or its timings compare different work."""
-    from benchmarks.renderer_bench import _uber_handles
+    from shaderkit.renderer.reference.uber import uber_handles
 
     camera = default_camera((96, 54))
     variant = embedded_pipeline.render(camera, settings).image
-    embedded_pipeline.overrides = _uber_handles(embedded_pipeline.cache)
+    embedded_pipeline.overrides = uber_handles(embedded_pipeline.cache, UBER_DIR, PROJECT / "shaders")
     try:
         uber = embedded_pipeline.render(camera, settings).image
     finally:

@@ -65,7 +65,7 @@ def test_equal_program_hash_shares_one_program(gl_context):
     try:
         a = cache.get("compose", {"OVERLAY_MODE": 0})
         b = cache.get("compose", {"OVERLAY_MODE": 3})                          # tile-stage overlay
-        c = cache.get("compose", {"OVERLAY_MODE": 0, "OVERLAY_POSTSHADING": 1})  # read only >= 100
+        c = cache.get("compose", {"OVERLAY_MODE": 1})                          # tile-stage overlay
         assert len({a.key, b.key, c.key}) == 3
         assert a.program_hash == b.program_hash == c.program_hash
         assert a.program is b.program is c.program
@@ -73,6 +73,10 @@ def test_equal_program_hash_shares_one_program(gl_context):
         d = cache.get("compose", {"OVERLAY_MODE": 101})
         assert d.program_hash != a.program_hash and cache.stats.compiles == 2
         assert cache.get("compose", {"OVERLAY_MODE": 3}) is b and cache.stats.compiles == 2
+        # OVERLAY_POSTSHADING is read only by the compose overlays (>= 100): not a variant below
+        with pytest.raises(ManifestError, match=r"OVERLAY_POSTSHADING applies only when OVERLAY_MODE in "
+                                                r"\[100, 101, 102, 103\] \(.*programs.toml:\d+:\d+\)"):
+            cache.get("compose", {"OVERLAY_MODE": 0, "OVERLAY_POSTSHADING": 1})
         with pytest.raises(ManifestError, match="did you mean OVERLAY_MODE"):
             cache.get("tile", {"OVERLAY_MOD": 1})
         with pytest.raises(ManifestError, match="not one of its values"):

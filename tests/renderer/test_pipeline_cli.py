@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from shaderkit.cli.render import main as render_main
+from shaderkit.cli.render import parse_size
 from shaderkit.errors import UsageError
 from shaderkit.renderer.contact_sheet import EMBEDDED_ELEVATION, annotate, attribution_lines
-from shaderkit.renderer.render import cli_main, parse_size
 from shaderkit.renderer.scene.settings import OVERLAYS, RenderSettings, parse_overlay
 
 PROJECT = Path(__file__).resolve().parents[2]
@@ -50,7 +51,7 @@ def test_overlays_by_name_or_number_and_unknown_lists_the_valid_names():
     (["--preset", "karwendel"], "lies outside the data"),
 ])
 def test_cli_bad_input_exits_2_with_clear_text(argv, message, capsys, tmp_path, jacksboro):
-    assert cli_main([*argv, "--out", str(tmp_path / "x.png")]) == 2
+    assert render_main([*argv, "--out", str(tmp_path / "x.png")]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
 
@@ -77,7 +78,7 @@ def test_attribution_follows_the_data():
 
 def _run(args, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(PROJECT))
-    return subprocess.run([sys.executable, "-m", "shaderkit.renderer.render", *args], cwd=tmp_path, env=env,
+    return subprocess.run([sys.executable, "-m", "shaderkit.cli", "render", *args], cwd=tmp_path, env=env,
                           capture_output=True, text=True, timeout=120)
 
 
@@ -115,7 +116,7 @@ def test_render_overlay_all_writes_one_contact_sheet(tmp_path):
 def test_effect_setups_by_name(argv, expected):
     import argparse
 
-    from shaderkit.renderer.render import add_arguments, settings_from_args
+    from shaderkit.cli.render import add_arguments, settings_from_args
 
     parser = argparse.ArgumentParser()
     add_arguments(parser)
@@ -133,5 +134,5 @@ def test_render_with_the_fixed_effects(tmp_path):
 
 def test_unknown_effect_setup_lists_the_valid_ones(capsys):
     with pytest.raises(SystemExit) as exc:
-        cli_main(["--shadows", "soft"])
+        render_main(["--shadows", "soft"])
     assert exc.value.code == 2 and "raymarch" in capsys.readouterr().err

@@ -118,24 +118,24 @@ def test_stage_timers_nest_in_the_totals_and_json_has_every_stage(gl_ok, shared_
 
 
 def test_cli_table_json_and_chart(tmp_path, capsys, jacksboro):  # noqa: F811
-    from shaderkit.renderer.gpu.profiler import cli_main
+    from shaderkit.cli.render import profile_main
 
     chart = tmp_path / "profile.png"
-    rc = cli_main(["--size", "96x54", "--frames", "3", "--json", "--out", str(chart)])
+    rc = profile_main(["--size", "96x54", "--frames", "3", "--json", "--out", str(chart)])
     out = capsys.readouterr()
     assert rc == 0, out.err
     summary = json.loads(out.out)
     assert summary["frames"] == 3 and summary["timers"]["cpu_total"]["frames"] == 3
     assert chart.stat().st_size > 1000 and chart.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    rc = cli_main(["--size", "96x54", "--frames", "2", "--out", str(chart)])
+    rc = profile_main(["--size", "96x54", "--frames", "2", "--out", str(chart)])
     out = capsys.readouterr()
     assert rc == 0 and "cpu_total" in out.out and "gpu_total" in out.out
 
 
 @pytest.mark.parametrize("argv", [["--frames", "0"], ["--overlay", "all"], ["--size", "nope"]])
 def test_cli_usage_errors(argv, capsys, tmp_path):
-    from shaderkit.renderer.gpu.profiler import cli_main
+    from shaderkit.cli.render import profile_main
 
-    assert cli_main(argv + ["--out", str(tmp_path / "p.png")]) == 2
+    assert profile_main(argv + ["--out", str(tmp_path / "p.png")]) == 2
     assert "error:" in capsys.readouterr().err
 

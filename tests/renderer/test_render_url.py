@@ -85,20 +85,20 @@ def test_malformed_urls_are_usage_errors(query, key):
 
 
 def test_render_cli_bad_url_exits_2(tmp_path, capsys, jacksboro):
-    from shaderkit.renderer.render import cli_main
+    from shaderkit.cli.render import main as render_main
 
     out = tmp_path / "x.png"
-    assert cli_main(["--size", "32x18", "--url", "campos=1_2", "--out", str(out)]) == 2
+    assert render_main(["--size", "32x18", "--url", "campos=1_2", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "error:" in err and "campos" in err and "Traceback" not in err
     assert not out.exists()
 
 
 def _render(tmp_path, name, *extra) -> np.ndarray:
-    from shaderkit.renderer.render import cli_main
+    from shaderkit.cli.render import main as render_main
 
     out = tmp_path / f"{name}.png"
-    assert cli_main(["--size", "96x54", "--out", str(out), "--attribution", " ", *extra]) == 0
+    assert render_main(["--size", "96x54", "--out", str(out), "--attribution", " ", *extra]) == 0
     return np.asarray(Image.open(out).convert("RGB")).astype(int)
 
 
@@ -117,15 +117,12 @@ def test_render_url_and_date_change_the_image(tmp_path, capsys, jacksboro):
 
 
 def test_date_reaches_shared_config(jacksboro):
-    """--date lands in shared_config.sun_light_dir (what the shaders read)."""
-    import argparse
+    """--date lands in shared_config.sun_light_dir (what the shaders read); no argparse needed."""
+    from shaderkit.renderer.render import SceneRequest, build_scene
+    from shaderkit.renderer.scene.settings import RenderSettings
 
-    from shaderkit.renderer.render import add_arguments, build_scene
-
-    parser = argparse.ArgumentParser()
-    add_arguments(parser)
     dirs = []
     for date in ("2023-06-20T08:00:00", "2023-06-20T19:00:00"):
-        _, _, _, settings = build_scene(parser.parse_args(["--date", date, "--size", "32x18"]))
+        _, _, _, settings = build_scene(RenderSettings(), SceneRequest(date=date, size=(32, 18)))
         dirs.append(np.asarray(settings.shared_config()["sun_light_dir"]))
     assert dirs[0][2] < 0 and dirs[1][2] < 0 and not np.allclose(dirs[0], dirs[1], atol=0.1)

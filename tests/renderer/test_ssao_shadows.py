@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import shaderkit
+from tests.conftest import unavailable
 
 from .pipeline_support import SMALL, default_camera, embedded_pipeline, embedded_source, gl_ok, shared_cache  # noqa: F401
 
@@ -126,8 +127,9 @@ def test_reverse_z_float_depth_precision_10_m_to_400_km():
     assert rel.max() < 2e-7, rel.max()
 
 
+@pytest.mark.slow
 def test_raymarched_shadows_agree_with_the_ground_truth(gl_ok, embedded_pipeline, jacksboro):
-    gt = pytest.importorskip("shaderkit.renderer.reference.groundtruth")
+    from shaderkit.renderer.reference import groundtruth as gt
     from shaderkit.renderer.scene.sun import light_direction  # noqa: F401  (the convention of LOW_SUN)
 
     camera = default_camera((192, 108))
@@ -191,7 +193,7 @@ def test_new_variants_link_on_mesa(gl_ok, target):
 def test_new_variants_validate_with_glslang(tmp_path):
     glslang = shutil.which("glslangValidator")
     if glslang is None:
-        pytest.skip("glslangValidator not found (apt-get install glslang-tools)")
+        unavailable("glslangValidator not found (apt-get install glslang-tools)")
     files = []
     for target in ("gl330", "es300"):
         for k, (stage, _, _, fu) in enumerate(_units(target)):

@@ -4,14 +4,24 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 from datetime import datetime, timedelta, timezone
+from pathlib import Path
 from zoneinfo import ZoneInfo
 
 import numpy as np
 import pytest
 
-from benchmarks.sun_bench import T_2000, T_2051, direction_error_deg, random_cases
+from shaderkit.cli.scene import sun_main
 from shaderkit.errors import UsageError
+from shaderkit.renderer.reference.solar import (
+    T_2000,
+    T_2051,
+    direction_error_deg,
+    pvlib_reference,
+    random_cases,
+)
 from shaderkit.renderer.scene import sun
 from shaderkit.renderer.scene.sun import (
     delta_t_seconds,
@@ -24,6 +34,7 @@ from shaderkit.renderer.scene.sun import (
 )
 from shaderkit.renderer.scene.ubo_blocks import SHARED_CONFIG
 
+ROOT = Path(__file__).resolve().parents[2]
 GLOCKNER = (47.07386676653372, 12.694470292406267)
 SPA_MAX_DEG = 3e-5       # measured 1.05e-5 over 2000-2050; SPA itself claims 3e-4
 SUNCALC_MAX_DEG = 0.355  # REFERENCE.md section 8
@@ -34,8 +45,6 @@ def pvlib_spa():
     """pvlib spa_python for unix seconds (geometric/apparent zenith, azimuth): the reference."""
     try:
         import pvlib  # noqa: F401
-
-        from benchmarks.sun_bench import pvlib_reference
     except ImportError:
         if os.environ.get("CI") == "true":
             pytest.fail("pvlib missing (a test extra; required when CI=true)", pytrace=False)
@@ -73,6 +82,7 @@ def test_local_time_with_zone_or_offset_is_the_same_instant():
         assert got.azimuth == want.azimuth and got.zenith == want.zenith, (when, tz)
 
 
+@pytest.mark.slow
 def test_suncalc_error_against_spa_matches_the_reference_figures(pvlib_spa):
     t, lat, lon = random_cases(20000, seed=1)
     ref = pvlib_spa(t, lat, lon)
@@ -96,7 +106,6 @@ def test_spa_against_pvlib_over_random_instants_2000_2050(pvlib_spa):
 
 
 def test_spa_with_pvlib_default_delta_t_and_altitude(pvlib_spa):
-    from benchmarks.sun_bench import pvlib_reference
     t, lat, lon = random_cases(2000, seed=3)
     df = pvlib_reference(t, lat, lon, 67.0, altitude=3798.0, pressure_hpa=640.0, temperature_c=-5.0)
     az, zen = spa_angles(t, lat, lon, altitude=3798.0, delta_t=67.0)
@@ -259,34 +268,38 @@ def test_sun_light_dir_fills_shared_config():
 # --- command line ---------------------------------------------------------------------------
 
 def test_cli_json_and_text(capsys):
-    assert sun.cli_main(["47.07386676653372", "12.694470292406267", "2023-11-20T09:00",
+    assert sun_main(["47.07386676653372", "12.694470292406267", "2023-11-20T09:00",
                          "--tz", "Europe/Vienna", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["utc"] == "2023-11-20T08:00:00Z" and res["algorithm"] == "suncalc"
     assert abs(res["azimuth_deg"] - 138.0903) < 1e-3 and abs(res["zenith_deg"] - 77.3945) < 1e-3
     assert res["apparent_elevation_deg"] - res["elevation_deg"] == pytest.approx(res["refraction_deg"])
     assert np.allclose(res["light_dir"], light_direction(res["azimuth_deg"], res["zenith_deg"]))
-    assert sun.cli_main(["-33.9", "-70.6", "2024-06-21T12:00:00-04:00", "--algorithm", "spa"]) == 0
+    assert sun_main(["-33.9", "-70.6", "2024-06-21T12:00:00-04:00", "--algorithm", "spa"]) == 0
     out = capsys.readouterr().out
     assert "algorithm  spa" in out and "light_dir" in out and "apparent" in out
 
 
 def test_cli_errors_exit_2(capsys):
-    assert sun.cli_main(["47", "12", "2023-11-20T09:00"]) == 2
+    assert sun_main(["47", "12", "2023-11-20T09:00"]) == 2
     assert "no time zone" in capsys.readouterr().err
-    assert sun.cli_main(["95", "12", "2023-11-20T09:00Z"]) == 2
+    assert sun_main(["95", "12", "2023-11-20T09:00Z"]) == 2
 
 
-def test_benchmark_runs(pvlib_spa, capsys):
-    from benchmarks import sun_bench
-    assert sun_bench.main(["--instants", "3000", "--repeats", "1", "--json"]) == 0
-    rows = json.loads(capsys.readouterr().out)["rows"]
+@pytest.mark.slow
+def test_benchmark_runs(pvlib_spa):
+    """Through the command line (tests import nothing from benchmarks/)."""
+    proc = subprocess.run([sys.executable, str(ROOT / "cli.py"), "bench", "sun", "--instants", "3000",
+                           "--repeats", "1", "--json"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(proc.stdout)["rows"]
     assert rows["spa (ours, truncated)"]["max_error_deg"] < SPA_MAX_DEG
     assert rows["suncalc (original)"]["max_error_deg"] > 0.2
 
 
 # --- the issue's acceptance figures ------------------------------------------------------------
 
+@pytest.mark.slow
 def test_spa_within_0_01_deg_of_pvlib_on_100000_random_samples(pvlib_spa):
     """100,000 (instant, site) pairs 2000-2050, latitudes uniform on the sphere: measured max
     1.05e-5 deg (target 0.01 deg); ~1 s for pvlib's numpy mode at 1.5e5 instants/s."""

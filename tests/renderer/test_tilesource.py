@@ -24,6 +24,7 @@ from shaderkit.renderer.terrain.tilesource import (
     open_source,
     write_tile_folder,
 )
+from tests.conftest import unavailable
 
 SHARED_DATA = Path(__file__).resolve().parents[3] / "shared" / "data"  # ../shared/data from the project root
 AUSTRIA_DEM = SHARED_DATA / "austria_dem_wgs84.tif"
@@ -66,7 +67,7 @@ def served(tmp_path_factory) -> Served:
         try:
             source = DemTileSource(load_jacksboro())
         except EmbeddedDemUnavailableError as err:
-            pytest.skip(f"neither ../shared/data nor the embedded DEM: {err}")
+            unavailable(f"neither ../shared/data nor the embedded DEM: {err}")
         t = tile_for_lonlat(-84.25, 36.59, 12)
         tiles = [t, TileId(t.z, t.x + 1, t.y), TileId(t.z, t.x, t.y + 1), TileId(t.z, t.x + 1, t.y + 1)]
     assert write_tile_folder(source, tiles, root) == tiles

@@ -14,6 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from shaderkit.cli.scene import url_main
 from shaderkit.errors import UsageError
 from shaderkit.renderer.scene import urlstate
 from shaderkit.renderer.scene.ubo_blocks import SHARED_CONFIG
@@ -288,25 +289,25 @@ def test_arbitrary_queries_never_crash(text):
 # --- command line ----------------------------------------------------------------------------
 
 def test_cli_decode_encode_round_trip(tmp_path, capsys):
-    assert urlstate.cli_main(["decode", FULL, "--json"]) == 0
+    assert url_main(["decode", FULL, "--json"]) == 0
     obj = json.loads(capsys.readouterr().out)
     assert obj["config"]["sun_light_dir"][3] == 0.0 and obj["date"] == "2022-11-14T11:45:02"
     path = tmp_path / "state.json"
     path.write_text(json.dumps(obj))
-    assert urlstate.cli_main(["encode", "--from-json", str(path)]) == 0
+    assert url_main(["encode", "--from-json", str(path)]) == 0
     assert decode_query(capsys.readouterr().out.strip()) == decode_query(FULL)
-    assert urlstate.cli_main(["encode"]) == 0
+    assert url_main(["encode"]) == 0
     assert decode_config(capsys.readouterr().out.strip().removeprefix("config=")) == default_config()
-    assert urlstate.cli_main(["decode", "campos=1_2_3"]) == 0
+    assert url_main(["decode", "campos=1_2_3"]) == 0
     assert "campos:" in capsys.readouterr().out
 
 
 def test_cli_errors_exit_2(tmp_path, capsys):
-    assert urlstate.cli_main(["decode", "config=AAAB!"]) == 2
+    assert url_main(["decode", "config=AAAB!"]) == 2
     assert "alphabet" in capsys.readouterr().err
     bad = tmp_path / "bad.json"
     for text in ("{", json.dumps({"config": {"sun_light": [1, 1, 1, 1]}}), json.dumps({"zoom": 1}),
                  json.dumps({"campos": [1, 2, 3]})):
         bad.write_text(text)
-        assert urlstate.cli_main(["encode", "--from-json", str(bad)]) == 2
-    assert urlstate.cli_main(["encode", "--from-json", str(tmp_path / "missing.json")]) == 2
+        assert url_main(["encode", "--from-json", str(bad)]) == 2
+    assert url_main(["encode", "--from-json", str(tmp_path / "missing.json")]) == 2

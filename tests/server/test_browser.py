@@ -78,6 +78,7 @@ async def wait_page(page, revision: int, state: str, timeout_ms: int = 15000) ->
         arg=[revision, state], timeout=timeout_ms)
 
 
+@pytest.mark.slow
 async def test_live_page_maps_angle_errors_and_follows_revisions(live, project, http, browser):
     (project / LEAF).write_text(BROKEN_LEAF)
     server = await live(watch=False)
@@ -118,6 +119,7 @@ async def test_live_page_maps_angle_errors_and_follows_revisions(live, project, 
     await page.close()
 
 
+@pytest.mark.slow
 async def test_angle_errors_in_the_projects_own_shaders_map_to_the_include(tmp_path, live, http, browser):
     """REFERENCE 11: GLSL ES has no implicit int -> float (``x > 60``); desktop GL accepts it."""
     root = tmp_path / "project-shaders"
@@ -127,7 +129,8 @@ async def test_angle_errors_in_the_projects_own_shaders_map_to_the_include(tmp_p
     text += "" if text.endswith("\n") else "\n"
     planted = text.count("\n") + 1
     encoder.write_text(text + "bool shaderkit_planted(highp float x) { return x > 60; }\n")
-    server = await live(root=str(root), watch=False)
+    # one variant per program: the page reports every variant, the board keeps 32 per client
+    server = await live(root=str(root), watch=False, variants="defaults")
     page = await browser.new_page()
     await page.goto(server.url + "/live?client=chromium-project")
     await page.wait_for_function("() => Number(document.body.dataset.revision) === 1", timeout=30000)

@@ -15,9 +15,9 @@ import time
 import aiohttp
 import pytest
 
-from benchmarks.static_servers import Nginx, StaticServerUnavailable, nginx_path
 from shaderkit import cli
 from shaderkit.renderer.reload.client import ReloadClient, compile_revision
+from shaderkit.server.static_servers import Nginx, StaticServerUnavailable, nginx_path
 from shaderkit.variants import program_hash
 
 pytestmark = pytest.mark.asyncio
@@ -58,6 +58,7 @@ def build(project, dist, age_s: float | None = None) -> None:
                 os.utime(os.path.join(folder, name), (then, then))
 
 
+@pytest.mark.slow
 async def test_the_client_follows_a_bundle_on_nginx(project, tmp_path, nginx, gl_context):
     dist = tmp_path / "dist"
     build(project, dist, age_s=60)

@@ -28,6 +28,7 @@ async def _wait_for(predicate, timeout: float, proc) -> None:
     raise AssertionError("timed out waiting for the renderer")
 
 
+@pytest.mark.slow
 async def test_render_watch_rewrites_the_png_on_a_new_revision(tmp_path, gl_context):
     shaders = tmp_path / "shaders"
     shutil.copytree(ROOT / "shaders", shaders)

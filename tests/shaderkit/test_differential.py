@@ -73,6 +73,7 @@ def programs(draw):
     return "\n".join(lines) + "\nvoid main() {}\n", defines
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(programs())
@@ -103,6 +104,7 @@ FUZZ_PIECES = st.sampled_from([
 ])
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.lists(FUZZ_PIECES, max_size=12), st.lists(FUZZ_PIECES, max_size=6),

@@ -419,12 +419,14 @@ def _assert_driver_agrees(driver, ctx, block):
         program.release()
 
 
+@pytest.mark.gl
 @pytest.mark.parametrize("block", TERRAIN_BLOCKS, ids=lambda b: b.name)
 def test_driver_reports_our_size_and_offsets(driver, block):
     with driver.current() as ctx:
         _assert_driver_agrees(driver, ctx, block)
 
 
+@pytest.mark.gl
 @pytest.mark.parametrize("array", [None, 3])
 def test_driver_agrees_on_every_type_between_scalars(driver, array):
     # Deterministic cover of alignment (float before) and trailing padding (float after).
@@ -433,6 +435,7 @@ def test_driver_agrees_on_every_type_between_scalars(driver, array):
         _assert_driver_agrees(driver, ctx, _block(*specs, ("float", None)))
 
 
+@pytest.mark.gl
 @settings(max_examples=40, derandomize=True, database=None, deadline=None)
 @given(specs=_SPECS)
 def test_driver_agrees_on_random_blocks(driver, specs):
@@ -460,6 +463,7 @@ void main() {
 """
 
 
+@pytest.mark.gl
 def test_render_reads_back_one_field_per_block(driver):
     import moderngl
 

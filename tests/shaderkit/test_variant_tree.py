@@ -3,6 +3,7 @@ gives every key the program that preprocessing with all its defines gives: rando
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -41,6 +42,7 @@ def sources(draw):
     return "\n".join(lines + ["out vec4 color;", "void main() { color = vec4(1.0); }"]) + "\n"
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None, derandomize=True,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(sources())

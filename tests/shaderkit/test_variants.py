@@ -137,7 +137,7 @@ def _tree_digest(folder) -> dict:
 def test_bundle_is_reproducible_and_deduplicated(project, tmp_path_factory):
     outs = []
     for _ in range(2):
-        builder = IncrementalBuilder(project / "programs.toml")
+        builder = IncrementalBuilder(project / "programs.toml", variants="all")
         out = tmp_path_factory.mktemp("dist")
         counts = write_bundle(builder.build(), builder.manifest, str(out))
         outs.append(_tree_digest(out))
@@ -163,7 +163,7 @@ def _edit(path, old, new):
 ])
 def test_incremental_rebuild_touches_only_dependants(project, name, old, new, re_resolved,
                                                      variants, programs):
-    builder = IncrementalBuilder(project / "programs.toml")
+    builder = IncrementalBuilder(project / "programs.toml", variants="all")
     builder.build()
     _edit(project / name, old, new)
     report = builder.rebuild([project / name])
@@ -174,7 +174,7 @@ def test_incremental_rebuild_touches_only_dependants(project, name, old, new, re
 
 
 def test_incremental_manifest_edit_rebuilds_only_changed_programs(project):
-    builder = IncrementalBuilder(project / "programs.toml")
+    builder = IncrementalBuilder(project / "programs.toml", variants="all")
     builder.build()
     _edit(project / "programs.toml", "[axes.FOG]\nvalues = [0, 1]", "[axes.FOG]\nvalues = [0, 1, 2]")
     report = builder.rebuild([project / "programs.toml"])
@@ -187,6 +187,7 @@ def test_incremental_manifest_edit_rebuilds_only_changed_programs(project):
     assert report.recompile == [] and len(builder.builds) == 2 * (3 * 3 * 4 + 3)
 
 
+@pytest.mark.slow
 def test_cli_variants_build_and_check_all_variants(project, tmp_path_factory, capsys, gl_context,
                                                     glslang_validator):
     import json
@@ -210,7 +211,7 @@ def test_cli_variants_build_and_check_all_variants(project, tmp_path_factory, ca
 
 
 def test_code_only_edit_keeps_axis_scans_but_a_new_axis_use_does_not(project):
-    builder = IncrementalBuilder(project / "programs.toml")
+    builder = IncrementalBuilder(project / "programs.toml", variants="all")
     builder.build()
     _edit(project / "lib/leaf.glsl", "return 0.5;", "return 0.75;")
     report = builder.rebuild([project / "lib/leaf.glsl"])
@@ -308,6 +309,7 @@ def projects(draw) -> dict:
     return files
 
 
+@pytest.mark.slow
 @settings(max_examples=80, deadline=None, derandomize=True)
 @given(projects())
 def test_analysis_equals_the_report_by_keys(files):

@@ -243,6 +243,7 @@ def test_a_value_outside_an_axis_is_an_error(preprocessor, stage, defines):
     assert any(line.lstrip().startswith("#error") for line in unit.lines), (stage, defines)
 
 
+@pytest.mark.gl
 def test_every_variant_links_on_mesa(ctx, variants):
     import moderngl
 
@@ -333,6 +334,7 @@ def probe_vectors(np):
     return vectors, len(hard)
 
 
+@pytest.mark.gl
 @pytest.mark.parametrize("encoder", [0, 1])
 def test_encodings_match_the_reference(ctx, tmp_path, encoder):
     np = pytest.importorskip("numpy")
@@ -404,6 +406,7 @@ def perspective(np, fov_deg=60.0, aspect=1.0, near=1.0, far=1e6):
                      [0, 0, -1, 0]])
 
 
+@pytest.mark.gl
 def test_one_tile_frame(ctx, preprocessor):
     """A planar ramp tile seen from above: G-buffer contents, then compose and the sky."""
     np = pytest.importorskip("numpy")

@@ -45,6 +45,7 @@ def _sample_keys(resolver, program, rng, n=3):
     return rng.sample(keys, min(n, len(keys)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("target", ["gl330", "es300"])
 def test_resolved_text_matches_the_oracle_on_random_variants(oracle_tree, target):
     manifest = load_manifest(ROOT / "programs.toml")

@@ -2,8 +2,8 @@
 
 Both run as child processes bound to 127.0.0.1 on a free ephemeral port, with every path they
 write (nginx: pid, logs, temp folders, config) in a private folder, and are stopped by
-``stop()`` (or the ``with`` block).  Used by tests/server/test_nginx.py and the hot-reload
-benchmark.
+``stop()`` (or the ``with`` block).  A static deployment's servers, as tests/server/test_nginx.py
+and ``bench hotreload`` run them; the live server (``cli.py serve``) needs neither.
 """
 
 from __future__ import annotations

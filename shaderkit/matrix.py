@@ -1,0 +1,178 @@
+"""Whole variant matrices without a preprocess per text: program identities from residuals.
+
+::
+
+    stage file x target --one preprocess, its axes unknown--> Residual (residual.py)
+    key --each stage's Residual.text_id (memoised walk)--> canonical hashes --> program hash
+
+The program hash is ``variants.program_hash`` of the texts preprocessing with the key's
+values would give, so a key here and ``VariantResolver.resolve`` agree on it; a stage whose
+residual cannot be evaluated by itself (``Undecidable``, or an error only the undecided
+branches raise) falls back to the resolver, key by key.  ``analyse_matrix`` is the ``variants``
+report: counts over the full matrix (constraints applied) and over the reachable keys.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+from .errors import ShaderkitError
+from .programs import Program
+from .residual import Residual, Undecidable
+from .variants import VariantKey, VariantResolver
+
+
+@dataclass
+class StageResidual:
+    """A stage's residual at one target: ``residual`` None when its keys go one by one."""
+
+    unit: object                  # the residual Unit (None if even that failed)
+    residual: Residual | None
+    reason: str = ""              # why there is no evaluator
+
+
+class Matrix:
+    """Program hashes of many keys, one preprocess per (stage file, target, axes it sees)."""
+
+    def __init__(self, resolver: VariantResolver):
+        self.resolver = resolver
+        self.manifest = resolver.manifest
+        self.pp = resolver.pp
+        self.stages: dict[tuple, StageResidual] = {}      # (path, target, program axes) -> residual
+        self._by_seen: dict[tuple, StageResidual] = {}    # (path, target, seen axes) -> residual
+        self.fallbacks = 0                                # keys resolved by the resolver
+
+    def stage(self, program: Program, stage: str, target: str) -> StageResidual:
+        path = self.manifest.stage_path(program, stage)
+        names = tuple(sorted(a.name for a in program.axes if a.applies_to(target)))
+        key = (path, target, names)
+        hit = self.stages.get(key)
+        if hit is None:
+            hit = self.stages[key] = self._residual(program, path, target, names)
+        return hit
+
+    def _residual(self, program: Program, path: str, target: str, names: tuple) -> StageResidual:
+        defaults = {a.name: a.default for a in program.axes}
+        sizes = {a.name: len(a.values) for a in program.axes}
+        try:
+            unit = self.pp.preprocess(path, target=target, unknown=names,
+                                      defines={n: defaults[n] for n in names})
+        except ShaderkitError as err:    # e.g. GLSL ES: an undefined name under an undecided #if
+            return StageResidual(None, None, str(err))
+        seen = tuple(n for n in names if n in unit.used_identifiers)
+        hit = self._by_seen.get((path, target, seen))
+        if hit is not None:
+            return hit
+        if seen != names:   # the same text without define lines for the axes it does not mention:
+            # each condition that reads one was decided without it, so any value decides it alike
+            unit = self.pp.preprocess(path, target=target, unknown=seen,
+                                      defines={n: defaults[n] for n in seen},
+                                      decided={n: defaults[n] for n in names if n not in seen})
+        try:
+            made = StageResidual(unit, Residual(unit, seen, sizes))
+        except (Undecidable, ShaderkitError) as err:
+            made = StageResidual(unit, None, str(err))
+        self._by_seen[(path, target, seen)] = made
+        return made
+
+    def program_hashes(self, program: Program, target: str, keys: list[dict],
+                       texts: set | None = None, tick=None) -> list[str]:
+        """The program hash of each key (dicts: axis -> value); ``texts`` collects
+        (stage, canonical hash) of every stage text met."""
+        stages = sorted(program.stages)
+        parts = [self.stage(program, s, target) for s in stages]
+        evaluators = [p.residual for p in parts]
+        programs: dict[tuple, str] = {}
+        out = []
+        for n, values in enumerate(keys):
+            try:
+                ids = tuple(r.text_id(values) if r is not None else self._leaf(program, s, target, values)
+                            for s, r in zip(stages, evaluators))
+            except Undecidable:   # a condition only the driver can decide: that stage key by key
+                for part in parts:
+                    if part.residual is not None and part.residual.failed is not None:
+                        part.residual, part.reason = None, str(part.residual.failed)
+                evaluators = [p.residual for p in parts]
+                ids = tuple(r.text_id(values) if r is not None else self._leaf(program, s, target, values)
+                            for s, r in zip(stages, evaluators))
+            h = programs.get(ids)
+            if h is None:
+                hashes = [r.canonical_hash(i) if r is not None else i for r, i in zip(evaluators, ids)]
+                digest = hashlib.sha256()
+                for s, ch in zip(stages, hashes):   # variants.program_hash
+                    digest.update(f"{s}:{ch}\n".encode())
+                h = programs[ids] = digest.hexdigest()
+                if texts is not None:
+                    texts.update(zip(stages, hashes))
+            out.append(h)
+            if tick is not None and n % 512 == 511:
+                tick(512)
+        if tick is not None:
+            tick(len(keys) % 512)
+        return out
+
+    def _leaf(self, program: Program, stage: str, target: str, values: dict) -> str:
+        self.fallbacks += 1
+        key = VariantKey.of(program.name, values)
+        return self.resolver.stage_unit(program, stage, target, key).canonical_hash
+
+
+def matrix_keys(resolver: VariantResolver, program: Program) -> list[dict]:
+    """The full matrix (constraints applied), as dicts, in ``VariantKey`` order."""
+    return [k.defines for k in resolver.all_keys(program)]
+
+
+@dataclass
+class MatrixReport:
+    requested: int
+    unique: int
+    unique_texts: int
+    effective: list[str]
+    dead: list[str]
+    per_target: dict
+    reachable: int = 0            # keys the variant sets and toggles reach (--variants used)
+    reachable_unique: int = 0     # their distinct programs
+    extra: dict = field(default_factory=dict)
+
+    def as_json(self) -> dict:
+        return {"requested": self.requested, "unique": self.unique, "unique_texts": self.unique_texts,
+                "effective": self.effective, "dead": self.dead, "per_target": self.per_target,
+                "reachable": self.reachable, "reachable_unique": self.reachable_unique}
+
+
+def matrix_size(resolver: VariantResolver, program: Program, targets) -> int:
+    """Keys the report evaluates for ``program`` (full matrix and reachable, every target)."""
+    scenes = resolver.manifest.scenes
+    return len(targets) * (scenes.count_valid(list(program.axes)) + len(resolver.reachable_keys(program)))
+
+
+def analyse_matrix(matrix: Matrix, program: Program, targets=None, tick=None) -> MatrixReport:
+    """The ``variants`` report of one program: what ``analyse_program`` and the key-by-key
+    definition give (counts, effective and dead axes), plus the reachable keys' figures."""
+    resolver = matrix.resolver
+    targets = list(targets or resolver.manifest.targets)
+    keys = matrix_keys(resolver, program)
+    reach = [k.defines for k in resolver.reachable_keys(program)]
+    names = [a.name for a in program.axes]
+    rows = [tuple(v[n] for n in names) for v in keys]
+    programs, reach_programs, texts, effective, per_target = set(), set(), set(), set(), {}
+    for target in targets:
+        hashes = matrix.program_hashes(program, target, keys, texts, tick)
+        reached = matrix.program_hashes(program, target, reach, None, tick)
+        programs |= {(target, h) for h in hashes}
+        reach_programs |= {(target, h) for h in reached}
+        per_target[target] = {"requested": len(keys), "unique": len(set(hashes)),
+                              "reachable": len(reach), "reachable_unique": len(set(reached))}
+        for i, name in enumerate(names):
+            if name in effective:
+                continue
+            others: dict = {}
+            for row, h in zip(rows, hashes):
+                if others.setdefault(row[:i] + row[i + 1:], h) != h:
+                    effective.add(name)
+                    break
+    return MatrixReport(
+        requested=len(keys) * len(targets), unique=len(programs), unique_texts=len(texts),
+        effective=[n for n in names if n in effective], dead=[n for n in names if n not in effective],
+        per_target=per_target, reachable=len(reach) * len(targets), reachable_unique=len(reach_programs))

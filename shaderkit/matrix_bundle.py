@@ -1,0 +1,157 @@
+"""The matrix bundle (``build --variants all``): one residual text per stage, a variant table.
+
+::
+
+    manifest.json   {"format": MATRIX_FORMAT, "targets": [...], "programs": {name: {
+                       "stages": {stage: file}, "axes": {axis: {"values", "default"}},
+                       "order": [axis, ...],                 # a variant code's axes (sorted)
+                       "targets": {target: {"stages": {stage: residual hash},
+                                            "programs": [program hash, ...],   # sorted
+                                            "variants": {code: index into "programs"}}}}},
+                     "residuals": {hash: {"defines": {axis: line}}}}
+    blobs/<hash>.glsl, origins/<hash>.json   the residual texts and their origin maps
+
+A residual is its stage preprocessed once with the axes it sees left to the driver
+(``shaderkit.residual``): it starts with one ``#define AXIS value`` line per such axis, at the
+lines "defines" names.  A client compiles a variant's stage from its residual with those lines
+set to the variant's values (``variant_text``); no line moves, so the one origin map maps the
+driver's errors for every variant.  The table lists the full matrix (constraints applied);
+variants with one program hash compile to one program (equal canonical texts).
+
+A variant's code: for each axis of "order", the index of its value in the axis's "values",
+one base-36 digit each (``0``-``9``, ``a``-``z``); where an axis has more than 36 values,
+the indices in decimal joined by ``.``.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Mapping
+
+from .bundle import (MANIFEST, BundleError, blob_path, manifest_bytes, origin_bytes, origin_path,
+                     write_tree)
+from .errors import ShaderkitError
+
+MATRIX_FORMAT = "shaderkit-matrix-bundle/1"
+_DIGITS = "0123456789abcdefghijklmnopqrstuvwxyz"
+_HASH = re.compile(r"[0-9a-f]{64}\Z")
+_AXIS = re.compile(r"[A-Za-z_]\w*\Z")
+
+
+def variant_code(order, axes: Mapping, values: Mapping) -> str:
+    """The table's code of ``values`` (axis -> value); ``axes``: the manifest's "axes" object."""
+    try:
+        indices = [list(axes[a]["values"]).index(values[a]) for a in order]
+    except (KeyError, ValueError):
+        raise BundleError(f"no variant {dict(values)} of axes {list(order)}", "variant") from None
+    if all(len(axes[a]["values"]) <= len(_DIGITS) for a in order):
+        return "".join(_DIGITS[i] for i in indices)
+    return ".".join(map(str, indices))
+
+
+def variant_text(text: str, defines: Mapping, values: Mapping) -> str:
+    """The residual ``text`` with each of its define lines set to ``values``: what a driver gets."""
+    lines = text.split("\n")
+    for axis, line in defines.items():
+        lines[line - 1] = f"#define {axis} {values[axis]}"
+    return "\n".join(lines)
+
+
+def matrix_variant(doc: Mapping, program: str, target: str, values: Mapping) -> tuple[str, dict]:
+    """(program hash, {stage: residual hash}) of a variant of ``program`` at ``target``."""
+    entry = doc["programs"][program]
+    at = entry["targets"][target]
+    code = variant_code(entry["order"], entry["axes"], values)
+    index = at["variants"].get(code)
+    if index is None:
+        raise BundleError(f"{program}: {dict(values)} is not a variant (constraints)", "variant")
+    return at["programs"][index], dict(at["stages"])
+
+
+# -- writing ------------------------------------------------------------------------------------
+def matrix_document(matrix, targets, tick=None) -> tuple[dict, dict]:
+    """(manifest.json, {hash: residual Unit}) of every program's full matrix at ``targets``."""
+    from .matrix import matrix_keys
+
+    manifest = matrix.manifest
+    programs, residuals, units = {}, {}, {}
+    for name in sorted(manifest.programs):
+        prog = manifest.programs[name]
+        axes = {a.name: {"values": list(a.values), "default": a.default} for a in prog.axes}
+        order = sorted(axes)
+        keys = matrix_keys(matrix.resolver, prog)
+        codes = [variant_code(order, axes, v) for v in keys]
+        per_target = {}
+        for target in targets:
+            stages = {}
+            for stage in sorted(prog.stages):
+                part = matrix.stage(prog, stage, target)
+                if part.unit is None:
+                    raise ShaderkitError(f"{name}.{stage} at {target}: its texts cannot be shipped as one "
+                                         f"residual ({part.reason}); build --variants used instead")
+                h = part.unit.text_hash
+                units[h] = part.unit
+                residuals[h] = {"defines": dict(sorted(part.unit.define_lines.items()))}
+                stages[stage] = h
+            hashes = matrix.program_hashes(prog, target, keys, tick=tick)
+            listed = sorted(set(hashes))
+            index = {h: k for k, h in enumerate(listed)}
+            per_target[target] = {"stages": stages, "programs": listed,
+                                  "variants": dict(zip(codes, (index[h] for h in hashes)))}
+        programs[name] = {"stages": dict(sorted(prog.stages.items())), "axes": axes, "order": order,
+                          "targets": per_target}
+    doc = {"format": MATRIX_FORMAT, "targets": list(targets), "programs": programs,
+           "residuals": residuals}
+    return doc, units
+
+
+def write_matrix_bundle(doc: Mapping, units: Mapping, root: str, out_dir: str) -> dict:
+    """Write the matrix bundle (whole, to a temporary folder renamed over ``out_dir``)."""
+    files = {MANIFEST: manifest_bytes(doc)}
+    for h, unit in sorted(units.items()):
+        files[blob_path(h)] = unit.text.encode("utf-8")
+        files[origin_path(h)] = origin_bytes(unit.to_origin_json(lambda p: os.path.relpath(p, root)))
+    written = write_tree(out_dir, files)
+    variants = sum(len(t["variants"]) for e in doc["programs"].values() for t in e["targets"].values())
+    programs = sum(len(t["programs"]) for e in doc["programs"].values() for t in e["targets"].values())
+    return {"variants": variants, "programs": programs, "blobs": len(units), "files_written": written,
+            "manifest_bytes": len(files[MANIFEST]), "bytes": sum(map(len, files.values()))}
+
+
+# -- reading ------------------------------------------------------------------------------------
+def read_matrix_manifest(data: dict, where: str) -> dict:
+    """Check a parsed format-2 manifest down to every code, index and hash."""
+    residuals = data.get("residuals")
+    if not isinstance(residuals, dict):
+        raise BundleError("'residuals' is not an object", where)
+    for h, r in residuals.items():
+        defines = r.get("defines") if isinstance(r, dict) else None
+        if not (_HASH.match(h) and isinstance(defines, dict) and all(
+                _AXIS.match(a) and isinstance(n, int) and not isinstance(n, bool) and n >= 1
+                for a, n in defines.items())):
+            raise BundleError(f"residual {h[:12]!r}: expected {{\"defines\": {{axis: line}}}}", where)
+    for name, entry in data["programs"].items():
+        at = f"{where}: programs.{name}"
+        if not isinstance(entry, dict) or not isinstance(entry.get("targets"), dict):
+            raise BundleError("has no 'targets' object", at)
+        axes, order = entry.get("axes"), entry.get("order")
+        if not (isinstance(axes, dict) and isinstance(order, list) and order == sorted(axes)
+                and all(isinstance(a.get("values"), list) for a in axes.values())):
+            raise BundleError("'order' is not its sorted 'axes' names", at)
+        wide = any(len(a["values"]) > len(_DIGITS) for a in axes.values())
+        for target, t in entry["targets"].items():
+            where_t = f"{at} at {target}"
+            if not isinstance(t, dict) or not all(isinstance(t.get(k), (dict, list)) for k in
+                                                   ("stages", "programs", "variants")):
+                raise BundleError("expected 'stages', 'programs' and 'variants'", where_t)
+            if not all(isinstance(h, str) and h in residuals for h in t["stages"].values()) or not t["stages"]:
+                raise BundleError("a stage names no residual of 'residuals'", where_t)
+            if not all(isinstance(h, str) and _HASH.match(h) for h in t["programs"]):
+                raise BundleError("'programs' is not a list of 64-hex-digit hashes", where_t)
+            count = len(t["programs"])
+            for code, index in t["variants"].items():
+                digits = code.split(".") if wide else list(code)
+                if len(digits) != len(order) or not (isinstance(index, int) and 0 <= index < count):
+                    raise BundleError(f"variant code {code!r}: bad code or program index", where_t)
+    return data

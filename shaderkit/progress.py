@@ -1,0 +1,50 @@
+"""Progress of the long commands on stderr: a bar with counts and an ETA on a terminal (tqdm),
+else nothing until the one summary line at the end."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+class Progress:
+    """``with Progress(total, "variants", "key") as p: p.update(n)``; ``p.summary``, when set,
+    is printed at the end (the bar, if any, is gone by then)."""
+
+    def __init__(self, total: int, desc: str, unit: str = "key", stream=None):
+        self.stream = stream or sys.stderr
+        self.total, self.desc, self.unit = total, desc, unit
+        self.done = 0
+        self.start = time.perf_counter()
+        self.bar = None
+        self.summary = ""
+        if _is_terminal(self.stream):
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit=unit, file=self.stream, leave=False,
+                            dynamic_ncols=True, unit_scale=True, mininterval=0.2)
+
+    def update(self, n: int) -> None:
+        self.done += n
+        if self.bar is not None:
+            self.bar.update(n)
+
+    def __enter__(self) -> "Progress":
+        return self
+
+    def __exit__(self, kind, value, tb) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        if kind is None and self.summary:
+            print(self.summary, file=self.stream)
+
+    @property
+    def seconds(self) -> float:
+        return time.perf_counter() - self.start
+
+
+def _is_terminal(stream) -> bool:
+    try:
+        return stream.isatty()
+    except (AttributeError, ValueError):
+        return False
