@@ -106,6 +106,8 @@ class ConditionalsMixin:
             return
         if not frames:
             raise PreprocessError(f"#{name} without #if", site)
+        if name in ("else", "endif") and d.rest.strip():  # rejected by Mesa and glslang, dead or not
+            raise PreprocessError(f"unexpected tokens after #{name}: {d.rest.strip()!r}", site)
         frame = frames[-1]
         if name == "endif":
             frames.pop()

@@ -10,9 +10,10 @@ by zero) are raised only in the part that is actually evaluated.
 from __future__ import annotations
 
 import re
+from collections import deque
 from dataclasses import dataclass
 
-from .errors import PreprocessError, Site
+from .errors import LimitExceededError, PreprocessError, Site
 
 TOKEN = re.compile(r"""
     (?P<ws>[ \t\f\v]+)
@@ -111,104 +112,123 @@ class Evaluator:
         self.site = site
 
     # -- expansion ---------------------------------------------------------------------
+    # C's algorithm, as glslang and glcpp follow it: a macro's replacement is rescanned together
+    # with the tokens after it (so ``CHECK(330)`` works when CHECK names a function-like macro),
+    # function-like arguments are macro-expanded before substitution unless next to ``##`` (or
+    # after ``defined``, as glcpp does), and each token carries the names being expanded where
+    # it came from (its hide set) so a macro never re-expands itself.  Iterative, with a token
+    # budget: a macro that doubles forty times is an error, not a hang.
+    MAX_TOKENS = 200_000
+
     def expand(self, tokens: list[str]) -> list[object]:
         """Resolve ``defined`` and expand macros; items are str tokens, ints, or UNKNOWN."""
-        return self._rescan(tokens, frozenset())
+        self.budget = self.MAX_TOKENS
+        return self._rescan([(t, frozenset()) for t in tokens])
 
-    def _defined(self, tokens: list[str], i: int):
-        j = i + 1
-        paren = j < len(tokens) and tokens[j] == "("
+    def _spend(self, n: int) -> None:
+        self.budget -= n
+        if self.budget < 0:
+            raise LimitExceededError(
+                f"macro expansion in #if exceeds {self.MAX_TOKENS} tokens (a macro that doubles?)", self.site)
+
+    def _defined(self, work: deque):
+        paren = bool(work) and work[0][0] == "("
         if paren:
-            j += 1
-        if j >= len(tokens) or not IDENT.match(tokens[j]):
+            work.popleft()
+        if not work or not isinstance(work[0][0], str) or not IDENT.match(work[0][0]):
             raise PreprocessError("'defined' needs a macro name", self.site)
-        name = tokens[j]
-        j += 1
+        name = work.popleft()[0]
         if paren:
-            if j >= len(tokens) or tokens[j] != ")":
+            if not work or work[0][0] != ")":
                 raise PreprocessError("missing ')' after 'defined(" + name, self.site)
-            j += 1
+            work.popleft()
         self.table.tested.append(name)
         hit = self.table.lookup(name)
-        return j, (UNKNOWN if hit is UNKNOWN else int(hit is not None))
+        return UNKNOWN if hit is UNKNOWN else int(hit is not None)
 
-    def _expand_token(self, tokens: list[str], i: int, hide: frozenset) -> tuple[list, int]:
-        """Expand tokens[i] (an identifier): (replacement, index after what it consumed)."""
-        name = tokens[i]
-        if name in hide:
-            return [name], i + 1
-        self.table.tested.append(name)
-        hit = self.table.lookup(name)
-        if hit is None:
-            return [name], i + 1
-        if hit is UNKNOWN:
-            return [UNKNOWN], i + 1
-        if hit.params is None:
-            return self._rescan(list(hit.body), hide | {name}), i + 1
-        j = i + 1
-        if j >= len(tokens) or tokens[j] != "(":
-            return [name], j  # a function-like macro name without arguments is not expanded
-        args, j = self._collect_args(tokens, j + 1, name)
-        if len(args) != len(hit.params) and not (len(hit.params) == 0 and args == [[]]):
-            raise PreprocessError(
-                f"macro {name} takes {len(hit.params)} argument(s), got {len(args)}", self.site)
-        return self._rescan(self._substitute(hit, args), hide | {name}), j
-
-    def _collect_args(self, tokens, j, name):
+    def _collect_args(self, work: deque, name: str) -> list[list[tuple]]:
+        work.popleft()  # "("
         args, cur, depth = [], [], 0
-        while j < len(tokens):
-            tok = tokens[j]
+        while work:
+            item = work.popleft()
+            tok = item[0]
             if tok == "(":
                 depth += 1
             elif tok == ")":
                 if depth == 0:
                     args.append(cur)
-                    return args, j + 1
+                    return args
                 depth -= 1
             elif tok == "," and depth == 0:
                 args.append(cur)
                 cur = []
-                j += 1
                 continue
-            cur.append(tok)
-            j += 1
+            cur.append(item)
         raise PreprocessError(f"unterminated argument list of macro {name}", self.site)
 
-    def _substitute(self, macro: Macro, args) -> list[str]:
+    def _substitute(self, macro: Macro, args: list[list[tuple]], hide: frozenset) -> list[tuple]:
         index = {p: k for k, p in enumerate(macro.params)}
         body = list(macro.body)
-        out: list[str] = []
+        raw = {k: [t for t, _ in a] for k, a in enumerate(args)}
+        expanded: dict[int, list] = {}
+        out: list[tuple] = []
         k = 0
         while k < len(body):
             tok = body[k]
             if k + 1 < len(body) and body[k + 1] == "##" and k + 2 < len(body):
-                left = "".join(args[index[tok]]) if tok in index else tok
-                right = body[k + 2]
-                right = "".join(args[index[right]]) if right in index else right
-                out.append(left + right)
-                k += 3
+                left = "".join(raw[index[tok]]) if tok in index else tok
+                while k + 1 < len(body) and body[k + 1] == "##" and k + 2 < len(body):
+                    right = body[k + 2]
+                    left += "".join(raw[index[right]]) if right in index else right
+                    k += 2
+                out.append((left, hide))
+                k += 1
                 continue
             if tok in index:
-                out.extend(args[index[tok]])  # substituted raw, expanded by the rescan
+                n = index[tok]
+                if k > 0 and body[k - 1] == "defined" or (k > 1 and body[k - 1] == "(" and body[k - 2] == "defined"):
+                    out += [(t, hide) for t in raw[n]]
+                else:
+                    if n not in expanded:
+                        expanded[n] = self._rescan(list(args[n]))
+                    out += [(t, hide) for t in expanded[n]]
             else:
-                out.append(tok)
+                out.append((tok, hide))
             k += 1
         return out
 
-    def _rescan(self, tokens: list[str], hide: frozenset) -> list[object]:
+    def _rescan(self, items: list[tuple]) -> list[object]:
+        work = deque(items)
         out: list[object] = []
-        i = 0
-        while i < len(tokens):
-            tok = tokens[i]
-            if tok == "defined":
-                i, value = self._defined(tokens, i)
-                out.append(value)
-            elif IDENT.match(tok):
-                replacement, i = self._expand_token(tokens, i, hide)
-                out.extend(replacement)
+        while work:
+            tok, hide = work.popleft()
+            self._spend(1)
+            if not isinstance(tok, str):
+                out.append(tok)
+            elif tok == "defined":
+                out.append(self._defined(work))
+            elif IDENT.match(tok) and tok not in hide:
+                self.table.tested.append(tok)
+                hit = self.table.lookup(tok)
+                if hit is None:
+                    out.append(tok)
+                elif hit is UNKNOWN:
+                    out.append(UNKNOWN)
+                elif hit.params is None:
+                    self._spend(len(hit.body))
+                    work.extendleft(reversed([(b, hide | {tok}) for b in hit.body]))
+                elif work and work[0][0] == "(":
+                    args = self._collect_args(work, tok)
+                    if len(args) != len(hit.params) and not (len(hit.params) == 0 and args == [[]]):
+                        raise PreprocessError(
+                            f"macro {tok} takes {len(hit.params)} argument(s), got {len(args)}", self.site)
+                    replaced = self._substitute(hit, args, hide | {tok})
+                    self._spend(len(replaced))
+                    work.extendleft(reversed(replaced))
+                else:
+                    out.append(tok)  # a function-like macro name without arguments is not expanded
             else:
                 out.append(tok)
-                i += 1
         return out
 
     # -- evaluation --------------------------------------------------------------------
@@ -217,8 +237,11 @@ class Evaluator:
         if not tokens:
             raise PreprocessError("#if with no expression", self.site)
         self.items = self.expand(tokens)
-        self.pos = 0
-        value = self._binary(0, True)
+        self.pos = self.depth = 0
+        try:
+            value = self._binary(0, True)
+        except RecursionError:
+            raise LimitExceededError("#if expression nested too deeply", self.site) from None
         if self.pos != len(self.items):
             raise PreprocessError(f"unexpected '{self.items[self.pos]}' in #if expression", self.site)
         return value
@@ -255,12 +278,13 @@ class Evaluator:
                 if live:
                     raise PreprocessError("division by zero in #if expression", self.site)
                 return 0
+            if a == -0x80000000 and b == -1:
+                return 0  # INT_MIN / -1 and % -1: glslang answers 0 (C leaves it undefined)
             q = abs(a) // abs(b)
             q = q if (a >= 0) == (b >= 0) else -q
             return wrap32(q if op == "/" else a - q * b)
         if op in ("<<", ">>"):
-            if b < 0 or b > 31:
-                return 0  # undefined in C; glslang gives implementation results: treat as 0
+            b &= 31  # glslang shifts 32-bit ints on the host, which uses the count modulo 32
             return wrap32(a << b) if op == "<<" else wrap32(a >> b)
         return {
             "+": lambda: wrap32(a + b), "-": lambda: wrap32(a - b), "*": lambda: wrap32(a * b),
@@ -269,7 +293,21 @@ class Evaluator:
             "&": lambda: a & b, "^": lambda: a ^ b, "|": lambda: a | b,
         }[op]()
 
+    MAX_NESTING = 128   # parentheses; each level costs the parser a few Python frames
+
     def _unary(self, live: bool):
+        prefix = []   # iterative: 5,000 unary minus signs are an expression, not a RecursionError
+        while (tok := self._peek()) in ("+", "-", "~", "!"):
+            prefix.append(tok)
+            self.pos += 1
+        v = self._primary(live)
+        for op in reversed(prefix):
+            if v is None:
+                return None
+            v = {"+": v, "-": wrap32(-v), "~": wrap32(~v), "!": int(v == 0)}[op]
+        return v
+
+    def _primary(self, live: bool):
         tok = self._peek()
         if tok is None:
             raise PreprocessError("#if expression ends too early", self.site)
@@ -278,16 +316,16 @@ class Evaluator:
             return None
         if isinstance(tok, int):
             return tok
-        if tok in ("+", "-", "~", "!"):
-            v = self._unary(live)
-            if v is None:
-                return None
-            return {"+": v, "-": wrap32(-v), "~": wrap32(~v), "!": int(v == 0)}[tok]
         if tok == "(":
+            self.depth += 1
+            if self.depth > self.MAX_NESTING:
+                raise LimitExceededError(f"#if expression nested deeper than {self.MAX_NESTING} parentheses",
+                                         self.site)
             v = self._binary(0, live)
             if self._peek() != ")":
                 raise PreprocessError("missing ')' in #if expression", self.site)
             self.pos += 1
+            self.depth -= 1
             return v
         if tok[0].isdigit():
             return self._number(tok)

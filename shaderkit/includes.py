@@ -27,12 +27,18 @@ class IncludesMixin:
         if len(spec) >= 2 and ((spec[0] == '"' and spec[-1] == '"') or (spec[0] == "<" and spec[-1] == ">")):
             name, quoted = spec[1:-1], spec[0] == '"'
         elif spec[:1] in ('"', "<"):
+            close = spec.find('"' if spec[0] == '"' else ">", 1)
+            if close > 0:  # as glslang says it (a comment into the next line joins that line in)
+                raise PreprocessError(f"extra content after the file name in #include {spec[:close + 1]}: "
+                                      f"{spec[close + 1:].strip()!r}", site, self._chain())
             raise PreprocessError(f"unterminated file name in #include {spec}", site, self._chain())
         else:
             raise PreprocessError(f'#include expects "file" or <file>, got {spec or "nothing"!r}',
                                   site, self._chain())
         if not name:
             raise PreprocessError("#include with an empty file name", site, self._chain())
+        if "\\" in name:  # a Windows separator, as glslang's includer accepts it
+            name = name.replace("\\", "/")
         memo_key = (name, quoted, scan.path)
         hit = self.memo.get(memo_key)
         if hit is None:

@@ -18,6 +18,7 @@ came from, so nothing needs to stay at its old position.
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import os
 import re
@@ -29,7 +30,7 @@ from .expr import UNKNOWN, Macro, MacroTable, parse_define, tokenize
 from .includes import IncludesMixin
 from .origin import OriginMap
 from .paths import display_path
-from .source import CodeSpan, FileScan, SourceCache
+from .source import LINE_MACRO, CodeSpan, FileScan, SourceCache
 from .unit import LineDirective, Unit
 
 _CONDITIONALS = frozenset({"if", "ifdef", "ifndef", "elif", "else", "endif"})
@@ -135,6 +136,7 @@ class _Walk(ConditionalsMixin, IncludesMixin):
         self.sources: dict[str, list[str]] = {}
         self.unknown_depth = 0
         self.line_directives: list[LineDirective] = []
+        self.line_numbering: dict[int, tuple[int, int]] = {}   # instance -> (0-based line, its number)
         self.define_lines: dict[str, int] = {}
         self.probes: list[str] = []
         self.version: int | None = None
@@ -295,7 +297,11 @@ class _Walk(ConditionalsMixin, IncludesMixin):
                 if active:  # inlined _emit_source: this is the hot path
                     if it.starts_in_comment != self.out_in_comment:
                         self._sync_comment(it.starts_in_comment)
-                    chunks.append(lines[it.start:it.end])
+                    uses = scan.line_macro_lines
+                    if uses and bisect.bisect_left(uses, it.start) < bisect.bisect_left(uses, it.end):
+                        chunks.append(self._numbered(scan, instance, it.start, it.end))
+                    else:
+                        chunks.append(lines[it.start:it.end])
                     add_source(instance, it.start + 1, it.end - it.start)
                     self.out_bytes += it.nbytes
                     if self.out_bytes > limit:
@@ -312,6 +318,13 @@ class _Walk(ConditionalsMixin, IncludesMixin):
                 self._inject_defines()
         if frames:
             raise PreprocessError(f"#{'if'} without #endif (the group starts here)", frames[-1].site)
+
+    def _numbered(self, scan: FileScan, instance: int, start: int, end: int) -> list[str]:
+        """Code lines with ``__LINE__`` written as the number the source means there."""
+        first, number = self.line_numbering.get(instance, (0, 1))
+        uses = set(scan.line_macro_lines)
+        return [LINE_MACRO.sub(str(number + k - first), scan.lines[k]) if k in uses else scan.lines[k]
+                for k in range(start, end)]
 
     def _keep(self, scan, instance, d) -> None:
         self._emit_source(scan, instance, d.line, d.line + d.nlines, d.starts_in_comment, d.ends_in_comment)
@@ -346,11 +359,15 @@ class _Walk(ConditionalsMixin, IncludesMixin):
             raise PreprocessError(f"#version in {where}: it must be the first directive of the "
                                   "top-level file", site)
         elif name == "line":
-            self._keep(scan, instance, d)
+            # Neutralised: kept as a comment, so every driver line stays unique in the flattened
+            # text and maps exactly through the origin map; __LINE__ after it still counts from N.
             parts = tokenize(d.rest)
             if parts and parts[0].isdigit():
-                src = int(parts[1]) if len(parts) > 1 and parts[1].isdigit() else None
-                self.line_directives.append(LineDirective(self.omap.line_count, int(parts[0]), src))
+                modern = self.es or (self.version or 110) >= 330
+                self.line_numbering[instance] = (d.line + d.nlines, int(parts[0]) + (0 if modern else 1))
+            self._sync_comment(False)
+            neutral = [f"// {text}" if k == 0 else "//" for k, text in enumerate(scan.lines[d.line:d.line + d.nlines])]
+            self._emit_injected(neutral, "#line, neutralised", instance, d.line + 1)
         else:
             self._keep(scan, instance, d)  # #error, #pragma, #extension: the driver's business
 

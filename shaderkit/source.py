@@ -22,6 +22,7 @@ DEFAULT_MAX_FILE_BYTES = 4 * 1024 * 1024
 
 _DIRECTIVE = re.compile(r"[ \t\f\v]*#[ \t\f\v]*([A-Za-z_]\w*)?")
 _COMMENT_MARK = re.compile(r"/[/*]")
+LINE_MACRO = re.compile(r"(?<![\w])__LINE__(?![\w])")
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,6 +58,15 @@ class FileScan:
 
     def site(self, line0: int, column: int | None = None) -> Site:
         return Site(self.path, line0 + 1, column)
+
+    @property
+    def line_macro_lines(self) -> tuple[int, ...]:
+        """0-based lines that use ``__LINE__`` (the preprocessor writes their numbers in)."""
+        found = self.memo.get("__LINE__")
+        if found is None:
+            found = self.memo["__LINE__"] = tuple(
+                k for k, text in enumerate(self.lines) if "__LINE__" in text and LINE_MACRO.search(text))
+        return found
 
 
 def decode_source(data: bytes, path: str) -> str:
@@ -150,6 +160,7 @@ def _scan_lines(text: str, path: str, digest: str = "") -> FileScan:
             span_start = -1
 
     state_after_last = False
+    source = iter(source)
     for first, count, logical in source:
         start_state = in_comment
         if not in_comment and "/" not in logical:
@@ -171,6 +182,15 @@ def _scan_lines(text: str, path: str, digest: str = "") -> FileScan:
         name = m.group(1) or ""
         rest = stripped[m.end():]
         col = lines[first].find(name) if name and count == 1 else -1
+        # A block comment opened on a directive line is one space (C's phase 3, before
+        # directives): the directive goes on after the comment ends, on the line that ends it.
+        while in_comment:
+            nxt = next(source, None)
+            if nxt is None:
+                break
+            more, in_comment = _strip_comments(nxt[2], True)
+            rest += more
+            count += nxt[1]
         items.append(Directive(name, rest, first, count, start_state, in_comment, col))
         if name == "pragma" and rest.strip() == "once":
             pragma_once = True
@@ -246,6 +266,8 @@ def _scan_fast(text: str, path: str, digest: str = "") -> FileScan | None:
             stripped, ends_in = _strip_comments(raw, False)
         else:
             stripped, ends_in = raw, False
+        if ends_in:
+            return None  # a comment from a directive line into the next: the exact scan joins them
         dm = _DIRECTIVE.match(stripped)
         name = dm.group(1) or ""
         rest = stripped[dm.end():]

@@ -149,7 +149,8 @@ def _relative(located, root):
 
 
 def test_blob_and_origin_map_give_back_the_same_unit(units):
-    assert any(u.line_directives for _, u in units) and any(u.define_lines for _, u in units)
+    # a source's own #line is neutralised in the text (a comment), so no unit keeps a live one
+    assert any("// #line 100 2" in u.text for _, u in units) and any(u.define_lines for _, u in units)
     for root, unit in units:
         origin = unit.to_origin_json(lambda p, root=root: os.path.relpath(p, root))
         data = bundle.origin_bytes(origin)

@@ -208,12 +208,19 @@ def test_crlf_bom_tabs_continuations_and_multiline_comments_keep_lines(tmp_path)
     assert origin_of(u, "  2") == ("a.frag", 3)
 
 
-def test_comment_state_is_repaired_around_removed_directives(tmp_path):
-    write(tmp_path, {"a.frag": '#include "b.glsl" /* about\nthe include */ float after;\n',
-                     "b.glsl": "float b;\n"})
+def test_a_comment_opened_on_a_directive_line_joins_the_line_that_closes_it(tmp_path):
+    """C's phase 3 (and Mesa, glslang): the comment is one space, so the directive goes on."""
+    write(tmp_path, {"a.frag": '#include "b.glsl" /* about\nthe include */\nfloat after;\n',
+                     "b.glsl": "float b;\n",
+                     "c.frag": '#include "b.glsl" /* about\nthe include */ float after;\n',
+                     "d.frag": "#define Q 1\n#if Q /* a comment that\nspans lines */ == 2\nint two;\n#else\n"
+                               "int other;\n#endif\n"})
     u = preprocess(tmp_path / "a.frag")
-    assert u.lines == ["float b;", "/*", "the include */ float after;"]
-    assert u.origin(2).injected == "comment fix-up"
+    assert u.lines == ["float b;", "float after;"] and u.locate(2) == (str(tmp_path / "a.frag"), 3)
+    with pytest.raises(PreprocessError, match=r"extra content after the file name in #include "
+                                              r"\"b.glsl\": 'float after;'"):
+        preprocess(tmp_path / "c.frag")
+    assert preprocess(tmp_path / "d.frag").lines == ["#define Q 1", "int other;"]
 
 
 def test_continued_line_comment_hides_the_next_directive(tmp_path):
@@ -221,13 +228,20 @@ def test_continued_line_comment_hides_the_next_directive(tmp_path):
     assert "float ok;" in preprocess(tmp_path / "a.frag").lines
 
 
-def test_user_line_directives_are_honoured(tmp_path):
-    write(tmp_path, {"a.frag": "#version 330\n#line 100\nfloat a;\nfloat b;\n",
-                     "b.frag": "#version 150\n#line 100\nfloat a;\n"})
+def test_a_sources_own_line_directive_is_neutralised_and_line_keeps_its_meaning(tmp_path):
+    """Every driver line stays unique: the origin map, not #line, says where a line came from."""
+    write(tmp_path, {"a.frag": "#version 330\n#line 100\nfloat a = float(__LINE__);\nfloat b;\n",
+                     "b.frag": "#version 150\n#line 100\nint a = __LINE__;\n",
+                     "c.frag": "#version 330\n#if 0\nint removed;\n#endif\nconst int L = __LINE__;\n"})
     u = preprocess(tmp_path / "a.frag")
-    assert u.locate(101) == (str(tmp_path / "a.frag"), 4)
+    assert u.lines == ["#version 330", "// #line 100", "float a = float(100);", "float b;"]
+    assert u.locate(4) == (str(tmp_path / "a.frag"), 4) and u.line_directives == ()
+    assert u.origin(2).injected == "#line, neutralised" and u.locate(2) == (str(tmp_path / "a.frag"), 2)
     v = preprocess(tmp_path / "b.frag")  # below 330 the line after '#line N' is N + 1
-    assert v.locate(101) == (str(tmp_path / "b.frag"), 3)
+    assert v.lines[-1] == "int a = 101;"
+    # removed lines and injected defines do not move __LINE__ (it was 2 in the flattened text)
+    w = preprocess(tmp_path / "c.frag", defines={"X": "1"})
+    assert w.lines[-1] == "const int L = 5;"
 
 
 @pytest.mark.parametrize("src,match", [

@@ -4,8 +4,9 @@
  *
  * It spans several lines, and mentions #include "not_here.glsl" which must not be read.
  */
-#include "lib.glsl" /* a removed directive that opens a comment
-   which goes on here */ float opened_by_include = comment_missing;  // ERROR: undeclared 'comment_missing', after a comment opened on an #include line
+#include "lib.glsl" /* a removed directive that opens a comment: C (and Mesa, glslang) join
+   the line that closes it to the directive */
+float opened_by_include = comment_missing;  // ERROR: undeclared 'comment_missing', after a comment opened on an #include line
 out vec4 frag_color;
 void main() {
     float a = 1.0; /* a comment that starts mid-line
