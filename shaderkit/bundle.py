@@ -20,22 +20,22 @@ A bundle is written whole into a temporary folder beside ``out_dir`` and renamed
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import json
 import os
 import re
-import shutil
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from .atomic_dir import write_tree
 from .errors import ShaderkitError
 from .origin import OriginMap
 from .unit import Unit, declared_version
 from .variants import VariantKey
 
 FORMAT = "shaderkit-bundle/1"
+MATRIX_FORMAT = "shaderkit-matrix-bundle/1"   # build --variants all: shaderkit.matrix_bundle
+_DIGITS = 36                                   # a matrix variant code: one base-36 digit per axis
 MANIFEST = "manifest.json"
 BLOBS, ORIGINS = "blobs", "origins"
 
@@ -136,8 +136,6 @@ def read_manifest(data, where: str = MANIFEST) -> dict:
             raise BundleError(f"not JSON: {err}", where) from None
     if not isinstance(data, dict):
         raise BundleError("not a shaderkit bundle manifest (not a JSON object)", where)
-    from .matrix_bundle import MATRIX_FORMAT, read_matrix_manifest
-
     if data.get("format") not in (FORMAT, MATRIX_FORMAT):
         raise BundleError(f"not a shaderkit bundle manifest: format {data.get('format')!r}, "
                           f"expected {FORMAT!r} or {MATRIX_FORMAT!r}", where)
@@ -162,6 +160,43 @@ def read_manifest(data, where: str = MANIFEST) -> dict:
                         and all(isinstance(h, str) and _HASH.match(h) for h in stages.values())):
                     raise BundleError(f"variant {variant!r} at {target}: expected {{\"program\": hash, "
                                       f"\"stages\": {{stage: 64 hex digits}}}}", at)
+    return data
+
+
+def read_matrix_manifest(data: dict, where: str) -> dict:
+    """Check a parsed format-2 manifest down to every code, index and hash."""
+    residuals = data.get("residuals")
+    if not isinstance(residuals, dict):
+        raise BundleError("'residuals' is not an object", where)
+    for h, r in residuals.items():
+        defines = r.get("defines") if isinstance(r, dict) else None
+        if not (_HASH.match(h) and isinstance(defines, dict) and all(
+                _AXIS.match(a) and isinstance(n, int) and not isinstance(n, bool) and n >= 1
+                for a, n in defines.items())):
+            raise BundleError(f"residual {h[:12]!r}: expected {{\"defines\": {{axis: line}}}}", where)
+    for name, entry in data["programs"].items():
+        at = f"{where}: programs.{name}"
+        if not isinstance(entry, dict) or not isinstance(entry.get("targets"), dict):
+            raise BundleError("has no 'targets' object", at)
+        axes, order = entry.get("axes"), entry.get("order")
+        if not (isinstance(axes, dict) and isinstance(order, list) and order == sorted(axes)
+                and all(isinstance(a.get("values"), list) for a in axes.values())):
+            raise BundleError("'order' is not its sorted 'axes' names", at)
+        wide = any(len(a["values"]) > _DIGITS for a in axes.values())
+        for target, t in entry["targets"].items():
+            where_t = f"{at} at {target}"
+            if not isinstance(t, dict) or not all(isinstance(t.get(k), (dict, list)) for k in
+                                                   ("stages", "programs", "variants")):
+                raise BundleError("expected 'stages', 'programs' and 'variants'", where_t)
+            if not all(isinstance(h, str) and h in residuals for h in t["stages"].values()) or not t["stages"]:
+                raise BundleError("a stage names no residual of 'residuals'", where_t)
+            if not all(isinstance(h, str) and _HASH.match(h) for h in t["programs"]):
+                raise BundleError("'programs' is not a list of 64-hex-digit hashes", where_t)
+            count = len(t["programs"])
+            for code, index in t["variants"].items():
+                digits = code.split(".") if wide else list(code)
+                if len(digits) != len(order) or not (isinstance(index, int) and 0 <= index < count):
+                    raise BundleError(f"variant code {code!r}: bad code or program index", where_t)
     return data
 
 
@@ -290,81 +325,6 @@ def write_bundle(builds, manifest, out_dir: str) -> dict:
         files[origin_path(h)] = origin_bytes(unit.to_origin_json(lambda p: os.path.relpath(p, root)))
     written = write_tree(out_dir, files)
     return {"variants": len(builds), "blobs": len(units), "files_written": written}
-
-
-def write_tree(out_dir: str, files: Mapping[str, bytes]) -> int:
-    """Make ``out_dir`` hold exactly ``files`` (relative path -> bytes): written into a temporary
-    folder beside it, then swapped in by one rename.  On any error or interrupt (disk full,
-    Ctrl-C) the temporary folder goes and ``out_dir`` keeps its previous bundle.  Files whose
-    bytes did not change are hard links to the previous ones.  Returns how many changed."""
-    out_dir = os.path.abspath(out_dir)
-    if os.path.lexists(out_dir) and not os.path.isdir(out_dir):
-        raise BundleError("exists and is not a folder", out_dir)
-    parent, base = os.path.split(out_dir)
-    try:
-        os.makedirs(parent, exist_ok=True)
-        tmp = tempfile.mkdtemp(prefix=f".{base}.", suffix=".tmp", dir=parent)
-    except OSError as err:
-        raise BundleError(f"cannot write the bundle here: {err.strerror or err}", out_dir) from None
-    try:
-        os.chmod(tmp, 0o755)
-        written = 0
-        for rel in sorted(files):
-            data, path, old = files[rel], os.path.join(tmp, rel), os.path.join(out_dir, rel)
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            if _same_bytes(old, data):
-                try:
-                    os.link(old, path)
-                    continue
-                except OSError:
-                    pass
-            else:
-                written += 1
-            with open(path, "wb") as fh:
-                fh.write(data)
-        _swap_in(tmp, out_dir)
-    except OSError as err:   # disk full, file too large, permissions: the old bundle stays
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise BundleError(f"cannot write the bundle ({err.strerror or err}); the previous one is "
-                          f"unchanged", out_dir) from None
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return written
-
-
-def _same_bytes(path: str, data: bytes) -> bool:
-    try:
-        if os.path.getsize(path) != len(data):
-            return False
-        with open(path, "rb") as fh:
-            return fh.read() == data
-    except OSError:
-        return False
-
-
-def _swap_in(tmp: str, out_dir: str) -> None:
-    """Put folder ``tmp`` at ``out_dir``: one atomic exchange where Linux has renameat2, else two
-    renames (the old folder stays beside as ``.NAME.*.old`` should the second fail)."""
-    if not os.path.isdir(out_dir):
-        os.rename(tmp, out_dir)
-        return
-    if not _exchange(tmp, out_dir):
-        parent, base = os.path.split(out_dir)
-        old = tempfile.mkdtemp(prefix=f".{base}.", suffix=".old", dir=parent)
-        os.rename(out_dir, os.path.join(old, base))
-        os.rename(tmp, out_dir)
-        tmp = old
-    shutil.rmtree(tmp, ignore_errors=True)   # now the previous bundle
-
-
-def _exchange(a: str, b: str) -> bool:
-    try:
-        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
-    except (OSError, AttributeError):
-        return False
-    at_fdcwd, rename_exchange = -100, 2
-    return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
 
 
 @dataclass

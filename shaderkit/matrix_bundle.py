@@ -26,17 +26,13 @@ the indices in decimal joined by ``.``.
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Mapping
 
-from .bundle import (MANIFEST, BundleError, blob_path, manifest_bytes, origin_bytes, origin_path,
-                     write_tree)
+from .atomic_dir import write_tree
+from .bundle import MANIFEST, MATRIX_FORMAT, BundleError, blob_path, manifest_bytes, origin_bytes, origin_path
 from .errors import ShaderkitError
 
-MATRIX_FORMAT = "shaderkit-matrix-bundle/1"
 _DIGITS = "0123456789abcdefghijklmnopqrstuvwxyz"
-_HASH = re.compile(r"[0-9a-f]{64}\Z")
-_AXIS = re.compile(r"[A-Za-z_]\w*\Z")
 
 
 def variant_code(order, axes: Mapping, values: Mapping) -> str:
@@ -117,41 +113,3 @@ def write_matrix_bundle(doc: Mapping, units: Mapping, root: str, out_dir: str) -
     programs = sum(len(t["programs"]) for e in doc["programs"].values() for t in e["targets"].values())
     return {"variants": variants, "programs": programs, "blobs": len(units), "files_written": written,
             "manifest_bytes": len(files[MANIFEST]), "bytes": sum(map(len, files.values()))}
-
-
-# -- reading ------------------------------------------------------------------------------------
-def read_matrix_manifest(data: dict, where: str) -> dict:
-    """Check a parsed format-2 manifest down to every code, index and hash."""
-    residuals = data.get("residuals")
-    if not isinstance(residuals, dict):
-        raise BundleError("'residuals' is not an object", where)
-    for h, r in residuals.items():
-        defines = r.get("defines") if isinstance(r, dict) else None
-        if not (_HASH.match(h) and isinstance(defines, dict) and all(
-                _AXIS.match(a) and isinstance(n, int) and not isinstance(n, bool) and n >= 1
-                for a, n in defines.items())):
-            raise BundleError(f"residual {h[:12]!r}: expected {{\"defines\": {{axis: line}}}}", where)
-    for name, entry in data["programs"].items():
-        at = f"{where}: programs.{name}"
-        if not isinstance(entry, dict) or not isinstance(entry.get("targets"), dict):
-            raise BundleError("has no 'targets' object", at)
-        axes, order = entry.get("axes"), entry.get("order")
-        if not (isinstance(axes, dict) and isinstance(order, list) and order == sorted(axes)
-                and all(isinstance(a.get("values"), list) for a in axes.values())):
-            raise BundleError("'order' is not its sorted 'axes' names", at)
-        wide = any(len(a["values"]) > len(_DIGITS) for a in axes.values())
-        for target, t in entry["targets"].items():
-            where_t = f"{at} at {target}"
-            if not isinstance(t, dict) or not all(isinstance(t.get(k), (dict, list)) for k in
-                                                   ("stages", "programs", "variants")):
-                raise BundleError("expected 'stages', 'programs' and 'variants'", where_t)
-            if not all(isinstance(h, str) and h in residuals for h in t["stages"].values()) or not t["stages"]:
-                raise BundleError("a stage names no residual of 'residuals'", where_t)
-            if not all(isinstance(h, str) and _HASH.match(h) for h in t["programs"]):
-                raise BundleError("'programs' is not a list of 64-hex-digit hashes", where_t)
-            count = len(t["programs"])
-            for code, index in t["variants"].items():
-                digits = code.split(".") if wide else list(code)
-                if len(digits) != len(order) or not (isinstance(index, int) and 0 <= index < count):
-                    raise BundleError(f"variant code {code!r}: bad code or program index", where_t)
-    return data

@@ -3,6 +3,7 @@ else nothing until the one summary line at the end."""
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -21,15 +22,18 @@ class Progress:
         if _is_terminal(self.stream):
             from tqdm import tqdm
 
+            sized = _columns(self.stream) > 0   # a terminal without a size (some ptys): 80 columns
             self.bar = tqdm(total=total, desc=desc, unit=unit, file=self.stream, leave=False,
-                            dynamic_ncols=True, unit_scale=True, mininterval=0.2)
+                            dynamic_ncols=sized, ncols=None if sized else 80,
+                            nrows=None if sized else 24, unit_scale=True,
+                            mininterval=0.2)
 
     def update(self, n: int) -> None:
         self.done += n
         if self.bar is not None:
             self.bar.update(n)
 
-    def __enter__(self) -> "Progress":
+    def __enter__(self) -> Progress:
         return self
 
     def __exit__(self, kind, value, tb) -> None:
@@ -41,6 +45,13 @@ class Progress:
     @property
     def seconds(self) -> float:
         return time.perf_counter() - self.start
+
+
+def _columns(stream) -> int:
+    try:
+        return os.get_terminal_size(stream.fileno()).columns
+    except (AttributeError, ValueError, OSError):
+        return 0
 
 
 def _is_terminal(stream) -> bool:

@@ -32,7 +32,7 @@ from .expr import UNKNOWN, Evaluator, Macro, MacroTable, parse_define, tokenize
 from .source import CodeSpan, scan_text
 from .unit import Unit
 
-_COMMENTS = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
+_COMMENTS = re.compile(r"//[^\n]*|/\*.*?\*/", re.DOTALL)
 _CANON_TOKEN = re.compile(r"[A-Za-z_]\w*|\d[\w.]*|\.\d[\w.]*|\n|\S")   # as unit.py
 _LINE_BREAKS = re.compile(r"\s*\n\s*")
 _IDENT = re.compile(r"[A-Za-z_]\w*")
@@ -53,7 +53,7 @@ def canonical_piece(text: str) -> str:
 
 
 class _Seg:
-    __slots__ = ("piece", "ops")
+    __slots__ = ("ops", "piece")
 
     def __init__(self, piece: int, ops: tuple):
         self.piece, self.ops = piece, ops      # ops: ((name, Macro | None, site), ...)
@@ -68,7 +68,7 @@ class _Group:
 
 
 class _Chunk:
-    __slots__ = ("nodes", "reads", "memo")
+    __slots__ = ("memo", "nodes", "reads")
 
     def __init__(self, nodes, reads):
         self.nodes, self.reads, self.memo = nodes, reads, {}
@@ -92,6 +92,8 @@ class Residual:
         self._hashes: dict[int, str] = {}
         self._by_values: dict[tuple, int] = {}        # seen axes' values -> text id
         self.failed: Undecidable | None = None        # set when a key met an undecidable #if
+        self._target_env: dict | None = None
+        self._axis_macros: dict = {}                  # (axis, value) -> its Macro
         self._parse()
 
     # -- building ------------------------------------------------------------------------
@@ -242,6 +244,19 @@ class Residual:
 
     # -- evaluation ----------------------------------------------------------------------
     def base_env(self, values: dict) -> dict:
+        """The macros before the first line: the target's and the key's axes."""
+        if self._target_env is None:
+            self._target_env = self._target_macros()
+        env = dict(self._target_env)
+        macros = self._axis_macros
+        for a in self.axes:
+            m = macros.get((a, values[a]))
+            if m is None:
+                m = macros[(a, values[a])] = Macro(a, tuple(tokenize(str(values[a]))), origin="define")
+            env[a] = m
+        return env
+
+    def _target_macros(self) -> dict:
         env: dict = {}
         unit = self.unit
         if unit.version is not None:
@@ -252,8 +267,6 @@ class Residual:
                 first = unit.text.split("\n", 1)[0]
                 name = "GL_compatibility_profile" if "compatibility" in first else "GL_core_profile"
                 env[name] = Macro(name, ("1",), origin="target")
-        for a in self.axes:
-            env[a] = Macro(a, tuple(tokenize(str(values[a]))), origin="define")
         return env
 
     def text_id(self, values: dict) -> int:
@@ -272,7 +285,9 @@ class Residual:
         env = self.base_env(values)
         pieces: list[int] = []
         for chunk in self.chunks:
-            sig = tuple(_sig(env.get(n)) for n in chunk.reads)
+            # macros are shared objects (one per axis value, one per #define site), so their
+            # identities tell states apart: equal ids, equal definitions (unequal: a miss only)
+            sig = tuple(map(id, map(env.get, chunk.reads)))
             hit = chunk.memo.get(sig)
             if hit is None:
                 out, ops = [], []
@@ -354,10 +369,6 @@ def _set(env: dict, name: str, macro) -> None:
         env.pop(name, None)
     else:
         env[name] = macro
-
-
-def _sig(macro):
-    return None if macro is None else macro if macro is UNKNOWN else (macro.body, macro.params)
 
 
 def _op_names(nodes) -> set:

@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import copy
+import fcntl
 import hashlib
 import json
+import os
+import pty
 import resource
+import select
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import time
 from pathlib import Path
 
@@ -131,7 +137,7 @@ def test_a_failed_write_leaves_the_previous_bundle_as_it_was(project, tmp_path, 
     assert any(p.stat().st_size < limit for p in (out / "blobs").iterdir())
     proc = subprocess.run([sys.executable, str(CLI), "build", "--root", str(project), "--out", str(out),
                            "--variants", which], capture_output=True, text=True, timeout=120,
-                          preexec_fn=_fsize_limit(limit), cwd=ROOT)
+                          preexec_fn=_fsize_limit(limit), cwd=ROOT, check=False)
     assert proc.returncode == 2, proc.stderr
     assert "cannot write the bundle" in proc.stderr and "Traceback" not in proc.stderr
     assert _digest(out) == before and _leftovers(tmp_path) == []
@@ -140,10 +146,26 @@ def test_a_failed_write_leaves_the_previous_bundle_as_it_was(project, tmp_path, 
     assert _digest(out) != before and _leftovers(tmp_path) == []
 
 
+def _read_until(fd: int, needle: bytes, timeout: float) -> bytes:
+    out, end = b"", time.monotonic() + timeout
+    while needle not in out and time.monotonic() < end:
+        ready, _, _ = select.select([fd], [], [], 0.1)
+        if ready:
+            try:
+                chunk = os.read(fd, 65536)
+            except OSError:   # the child closed the terminal
+                break
+            if not chunk:
+                break
+            out += chunk
+    return out
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("command", [["variants"], ["build", "--variants", "all"]])
 def test_ctrl_c_stops_at_once_with_130_and_no_traceback(tmp_path, command):
-    """On the project's own shaders (seconds of work): SIGINT midway, as Ctrl-C sends it."""
+    """On the project's own shaders, stderr a terminal: SIGINT (what Ctrl-C sends) once the
+    progress bar shows the work has started."""
     out = tmp_path / "dist"
     args = [sys.executable, str(CLI), *command, "--root", str(ROOT / "shaders")]
     if command[0] == "build":
@@ -151,14 +173,23 @@ def test_ctrl_c_stops_at_once_with_130_and_no_traceback(tmp_path, command):
         subprocess.run([sys.executable, str(CLI), "build", "--root", str(ROOT / "shaders"), "--out", str(out),
                         "--variants", "defaults"], check=True, capture_output=True, timeout=120)
         before = _digest(out)
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
-    time.sleep(1.5)   # imports done, the matrix half walked
-    sent = time.perf_counter()
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    stopped = time.perf_counter() - sent
-    assert proc.returncode == 130, err
-    assert "Traceback" not in err and stopped < 2.0, (stopped, err)
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=slave, cwd=ROOT)
+    os.close(slave)
+    try:
+        err = _read_until(master, b"%|", 60)    # the bar: counts, then an ETA
+        assert b"%|" in err, err
+        sent = time.perf_counter()
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+        stopped = time.perf_counter() - sent
+        err += _read_until(master, b"\0", 1)
+    finally:
+        os.close(master)
+    text = err.decode(errors="replace")
+    assert proc.returncode == 130, text
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text
+    assert stopped < 1.0, stopped
     if command[0] == "build":
         assert _digest(out) == before and _leftovers(tmp_path) == []
-

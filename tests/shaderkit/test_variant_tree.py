@@ -60,3 +60,29 @@ def test_tree_equals_direct_preprocessing(tmp_path, source):
                                          defines={k: str(v) for k, v in key.values})
             assert unit.canonical_hash == expected.canonical_hash, (key, target, unit.text, expected.text)
             assert not set(unit.decided) & unit.used_identifiers  # decided names never reach the driver
+
+
+@pytest.mark.slow
+@settings(max_examples=60, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(sources())
+def test_residual_equals_direct_preprocessing(tmp_path, source):
+    """The matrix's residual walk (one preprocess with the axes unknown, then per key) gives
+    every key the canonical text that preprocessing with all its defines gives."""
+    from shaderkit.matrix import Matrix, matrix_keys
+
+    (tmp_path / "p.frag").write_text(source)
+    (tmp_path / "programs.toml").write_text(MANIFEST)
+    manifest = load_manifest(tmp_path / "programs.toml")
+    resolver = VariantResolver(manifest)
+    matrix = Matrix(resolver)
+    program = manifest.programs["p"]
+    direct = Preprocessor([str(tmp_path)])
+    for target in ("gl330", "es300"):
+        part = matrix.stage(program, "fragment", target)
+        for values in matrix_keys(resolver, program):
+            expected = direct.preprocess(str(tmp_path / "p.frag"), target=target,
+                                         defines={k: str(v) for k, v in values.items()})
+            tid = part.residual.text_id(values)
+            assert part.residual.canonical_text(tid) == expected.canonical_text, (values, target)
+    assert matrix.fallbacks == 0
