@@ -126,7 +126,9 @@ class Residual:
         def close():
             if seg_lines or seg_ops:
                 text = "\n".join(seg_lines)
-                used = frozenset(_IDENT.findall(_COMMENTS.sub(" ", text))) & axes
+                code = _COMMENTS.sub(" ", text)
+                # as Unit.used_identifiers: a pasted name can be any axis
+                used = axes if "##" in code else frozenset(_IDENT.findall(code)) & axes
                 nodes.append(_Seg(self._piece(text, used), tuple(seg_ops)))
             seg_lines.clear()
             seg_ops.clear()

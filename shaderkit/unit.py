@@ -115,15 +115,27 @@ class Unit:
     def used_identifiers(self) -> frozenset[str]:
         """Identifiers the driver will see: in the text, outside comments and injected defines.
 
-        Names that only decided conditionals we resolved are not among them: their effect is
-        already in the text, so their define line cannot change what the driver compiles.
+        Conservative: with token pasting anywhere every injected define counts, and so does
+        every define another used define's value names.  Names that only decided conditionals
+        we resolved are not among them: their effect is already in the text, so their define
+        line cannot change what the driver compiles.
         """
         skip = set(self.define_lines.values())
         if skip:
             body = "\n".join(l for k, l in enumerate(self.lines, 1) if k not in skip)
         else:
             body = self.text
-        return frozenset(_IDENT.findall(_COMMENTS.sub(" ", body)))
+        body = _COMMENTS.sub(" ", body)
+        used = set(_IDENT.findall(body))
+        if "##" in body:   # a pasted name (PASTE(OPT_, A)) can be any define: count them all
+            used |= set(self.defines)
+        todo = [name for name in self.defines if name in used]
+        while todo:        # a used define's value can name another (-D USE=OPT_B)
+            for name in _IDENT.findall(self.defines[todo.pop()]):
+                if name in self.defines and name not in used:
+                    used.add(name)
+                    todo.append(name)
+        return frozenset(used)
 
     @cached_property
     def effective_defines(self) -> dict[str, str]:

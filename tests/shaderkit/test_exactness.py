@@ -13,11 +13,13 @@ import time
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from shaderkit import preprocess
 from shaderkit.check import check_files
 from shaderkit.errors import LimitExceededError, PreprocessError
-from shaderkit.oracle import glslang_preprocess_text, token_stream
+from shaderkit.oracle import glslang_preprocess, glslang_preprocess_text, token_stream
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -173,3 +175,45 @@ def test_an_include_with_a_backslash_resolves_as_in_glslang(tmp_path):
     unit = preprocess(tmp_path / "a.frag")
     assert unit.lines == ["#version 330", "float bar;"]
     assert unit.locate(2) == (str(tmp_path / "inc2" / "bar.h"), 1)
+
+
+# -- 2: program identity through token pasting and macro bodies -------------------------------------
+MACRO_LINES = [
+    "#define PASTE(a, b) a##b", "#define PICK(n) PASTE(OPT_, n)", "#define USE OPT_B",
+    "int x = PICK(A);", "int y = USE;", "int z = OPT_C;", "int w = USE2;", "int v = 1;",
+]
+
+
+@st.composite
+def _macro_programs(draw):
+    body = draw(st.lists(st.sampled_from(MACRO_LINES), min_size=1, max_size=6))
+    values = draw(st.lists(st.sampled_from(["1", "2"]), min_size=3, max_size=3))
+    other = draw(st.lists(st.sampled_from(["1", "2"]), min_size=3, max_size=3))
+    return "#version 330\n" + "\n".join(body) + "\n", values, other
+
+
+@settings(max_examples=40, deadline=None)
+@given(case=_macro_programs())
+def test_equal_canonical_hashes_mean_identical_token_streams(tmp_path_factory, case, glslang_validator):
+    """The use analysis is conservative: a name formed by ## or reached through a define counts."""
+    text, first, second = case
+    tmp = tmp_path_factory.mktemp("m")
+    (tmp / "a.frag").write_text(text)
+    units, streams = [], []
+    for values in (first, second):
+        defines = {"OPT_A": values[0], "OPT_B": values[1], "OPT_C": values[2], "USE2": "OPT_A"}
+        units.append(preprocess(tmp / "a.frag", defines=defines))
+        rc, out = glslang_preprocess(str(tmp / "a.frag"), defines=defines)
+        streams.append(token_stream(out))
+    if units[0].canonical_hash == units[1].canonical_hash:
+        assert streams[0] == streams[1], (text, first, second)
+
+
+def test_pasted_and_indirect_names_are_used(tmp_path):
+    write(tmp_path, {"a.frag": "#version 330\n#define PASTE(a, b) a##b\n#define PICK(n) PASTE(OPT_, n)\n"
+                               "int x = PICK(A);\n",
+                     "b.frag": "#version 330\nint y = USE;\n"})
+    one, two = (preprocess(tmp_path / "a.frag", defines={"OPT_A": v}) for v in ("1", "2"))
+    assert one.canonical_hash != two.canonical_hash and one.effective_defines == {"OPT_A": "1"}
+    chained = preprocess(tmp_path / "b.frag", defines={"USE": "OPT_B", "OPT_B": "1", "UNUSED": "3"})
+    assert chained.effective_defines == {"USE": "OPT_B", "OPT_B": "1"}
