@@ -19,10 +19,11 @@ from dataclasses import dataclass, field
 
 from shaderkit.build import select_keys
 from shaderkit.bundle import bundle_document, variant_name
-from shaderkit.errors import ShaderkitError, ShaderSourceError, Site
+from shaderkit.errors import IncludeNotFoundError, ShaderkitError, ShaderSourceError, Site
 from shaderkit.preprocess import Preprocessor
 from shaderkit.programs import Manifest, ManifestError, parse_manifest
 from shaderkit.source import MemoryLoader, SourceCache
+from shaderkit.splice import code_only_edit
 from shaderkit.unit import Unit
 from shaderkit.variants import VariantBuild, VariantResolver, program_hash
 
@@ -63,10 +64,18 @@ class SnapshotBuilder:
     def _build(self, snap: Snapshot) -> BuildResult:
         changed = snap.changed_paths(self.last)
         self.cache.set_loader(MemoryLoader(snap.absolute()))
-        for path in changed:
-            self.cache.invalidate(path)
+        old_scans = {path: self.cache.invalidate(path) for path in changed}
         if self.resolver is not None:
-            self.resolver.invalidate_files(changed)
+            # code-only edits keep the variant trees and splice the new lines into each text
+            axes = self.resolver.manifest.axes
+            edits = {}
+            for path, old in old_scans.items():
+                try:
+                    if old is not None and code_only_edit(old, self.cache.get(path), axes):
+                        edits[path] = old
+                except ShaderkitError:
+                    pass        # unreadable now: the build reports it
+            self.resolver.invalidate_files(changed, keep_axis_scans=set(edits), old_scans=edits)
         self.last = snap
         manifest_path = os.path.join(snap.root, self.manifest_rel)
         if self.manifest_rel not in snap.files:
@@ -124,9 +133,12 @@ class SnapshotBuilder:
         for stage in program.stages:
             try:
                 units[stage] = self.resolver.stage_unit(program, stage, target, key)
+                d = error_directive(units[stage], snap, program=program.name,
+                                    variant=variant_name(key), target=target, stage=stage)
             except ShaderkitError as err:
                 d = error_dict(err, snap, program=program.name, variant=variant_name(key),
                                target=target, stage=stage)
+            if d is not None:
                 if (d["location"], d["message"]) not in seen:
                     seen.add((d["location"], d["message"]))
                     errors.append(d)
@@ -136,6 +148,27 @@ class SnapshotBuilder:
 
 class _Failed(Exception):
     pass
+
+
+_ERROR_DIRECTIVE = re.compile(r"^[ \t]*#[ \t]*error\b[ \t]*(.*)$", re.M)
+
+
+def error_directive(unit: Unit, snap: Snapshot, **context) -> dict | None:
+    """A ``#error`` the preprocessor kept (it keeps live branches only): every driver
+    rejects the stage, so it is a build error at the directive, not a good revision."""
+    m = _ERROR_DIRECTIVE.search(unit.text)
+    if m is None:
+        return None
+    out_line = unit.text.count("\n", 0, m.start()) + 1
+    origin = unit.origin(out_line)
+    path = rel_path(origin.path, snap.root) if origin is not None and origin.path else None
+    line = origin.line if origin is not None and origin.path else None
+    text = m[1].strip()
+    return diagnostic_dict(
+        severity="error", message=f"#error {text}" if text else "#error", path=path, line=line,
+        column=None, included_from=[(rel_path(p, snap.root), n) for p, n in
+                                    (origin.included_from if origin is not None else ())],
+        source_text=source_line(snap, path, line), kind="ErrorDirective", **context)
 
 
 def rel_path(path: str | None, root: str) -> str | None:
@@ -159,6 +192,12 @@ def error_dict(err: Exception, snap: Snapshot, **context) -> dict:
     site = getattr(err, "site", None) if isinstance(err, ShaderSourceError) else None
     message = err.message if isinstance(err, ShaderSourceError) else str(err)
     message = message.replace(snap.root + os.sep, "").replace(snap.root, ".")   # root-relative
+    if isinstance(err, IncludeNotFoundError):   # say why a file that exists was not found
+        for probe in getattr(err, "searched", ()):
+            why = snap.left_out.get(rel_path(probe, snap.root) or "")
+            if why is not None and (probe == snap.root or probe.startswith(snap.root + os.sep)):
+                message += f"; {rel_path(probe, snap.root)} exists but is not served: {why}"
+                break
     rel = rel_path(site.path, snap.root) if site else None
     return diagnostic_dict(
         severity="error", message=message, path=rel, line=site.line if site else None,

@@ -24,7 +24,7 @@ from .bundle import bundle_document, variant_name, write_bundle  # noqa: F401 --
 from .errors import ShaderkitError, UsageError
 from .preprocess import Preprocessor
 from .programs import Manifest, load_manifest
-from .source import directive_structure, identifiers
+from .splice import code_only_edit
 from .variants import VariantBuild, VariantKey, VariantResolver
 
 
@@ -173,13 +173,14 @@ class IncrementalBuilder:
             for name, program in self.manifest.programs.items():
                 if old_programs.get(name) != program:
                     report.reasons[name] = "program declaration changed in the manifest"
-        code_only = set()
+        old_scans = {}
         for path in changed:
             old_scan = self.pp.cache.invalidate(path)
             if old_scan is not None and path != self.manifest_path and self._code_only_edit(old_scan, path):
-                code_only.add(path)
+                old_scans[path] = old_scan
         report.reasons.update(self.resolver.invalidate_files(
-            {p for p in changed if p != self.manifest_path}, keep_axis_scans=code_only))
+            {p for p in changed if p != self.manifest_path}, keep_axis_scans=set(old_scans),
+            old_scans=old_scans))
         start = len(self.resolver.log)
         if report.manifest_reloaded:
             self.build()  # the keys themselves may have changed: walk the whole matrix
@@ -204,12 +205,8 @@ class IncrementalBuilder:
         return report
 
     def _code_only_edit(self, old_scan, path: str) -> bool:
-        """Same directives and no axis name gained or lost: which axes a stage sees is unchanged."""
         try:
             new_scan = self.pp.cache.get(path)
         except ShaderkitError:
             return False
-        if directive_structure(old_scan) != directive_structure(new_scan):
-            return False
-        axes = set(self.manifest.axes)
-        return not (identifiers(old_scan) ^ identifiers(new_scan)) & axes
+        return code_only_edit(old_scan, new_scan, self.manifest.axes)

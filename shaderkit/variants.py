@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 from .preprocess import Preprocessor
 from .programs import Manifest, ManifestError, Program
+from .splice import same_structure, splice_unit
 from .unit import Unit
 
 
@@ -77,6 +78,7 @@ class VariantResolver:
         self.siblings: dict[tuple, tuple] = {}            # (node, axis, text hash) -> child node
         self.written_axes: set[tuple] = set()             # (file, target, axis) used in code
         self.dropped: list[Unit] = []                     # leaves the last invalidation removed
+        self.pending: dict[tuple, tuple] = {}             # leaf -> (old unit, {path: old scan})
         self.log: list[str] = []                          # every preprocess run, in order
 
     # -- keys ----------------------------------------------------------------------------
@@ -168,9 +170,11 @@ class VariantResolver:
         path, target, names, assigned, decided = node
         known = dict(assigned)
         rest = [n for n in names if n not in known]
-        unit = self.pp.preprocess(path, target=target, unknown=rest,
-                                  defines={n: v for n, v in assigned if n not in decided},
-                                  decided={n: v for n, v in assigned if n in decided})
+        unit = self._spliced(self.pending.pop(_leaf(node), None))
+        if unit is None:
+            unit = self.pp.preprocess(path, target=target, unknown=rest,
+                                      defines={n: v for n, v in assigned if n not in decided},
+                                      decided={n: v for n, v in assigned if n in decided})
         used = unit.used_identifiers
         visible = tuple(n for n in rest if n in used)
         self.nodes[node] = visible
@@ -196,21 +200,29 @@ class VariantResolver:
     def matrix(self, program: Program, target: str, keys=None) -> list[VariantBuild]:
         return [self.resolve(k, target) for k in (keys if keys is not None else self.all_keys(program))]
 
-    def invalidate_files(self, paths: set[str], keep_axis_scans: set[str] = frozenset()) -> dict[str, str]:
+    def invalidate_files(self, paths: set[str], keep_axis_scans: set[str] = frozenset(),
+                         old_scans: dict | None = None) -> dict[str, str]:
         """Drop what depends on ``paths`` (read, or looked up and missing): {entry: reason}.
 
         Tree nodes survive edits of ``keep_axis_scans`` (code-only edits that cannot change
-        which axes a stage sees); their leaves' texts are scanned again.
+        which axes a stage sees); their leaves' texts are made again, by splicing the edited
+        files' new code lines in where ``old_scans`` (path -> scan before the edit) allows.
         """
         reasons: dict[str, set] = {}
         self.dropped = []
+        old_scans = old_scans or {}
+        via: dict[tuple, set] = {}
         for path in paths:
             for leaf in self.by_file.pop(path, ()):
-                unit = self.units.pop(leaf, None)
-                if unit is not None:
-                    self.dropped.append(unit)
-                if unit is not None or self.describe(leaf) in reasons:
-                    reasons.setdefault(self.describe(leaf), set()).add(self._rel(path))
+                via.setdefault(leaf, set()).add(path)
+        for leaf, edited in via.items():
+            unit = self.units.pop(leaf, None)
+            if unit is not None:
+                self.dropped.append(unit)
+                if edited <= keep_axis_scans and edited <= old_scans.keys():
+                    self.pending[leaf] = (unit, {p: old_scans[p] for p in edited})
+            if unit is not None or self.describe(leaf) in reasons:
+                reasons.setdefault(self.describe(leaf), set()).update(self._rel(p) for p in edited)
         structural = paths - keep_axis_scans
         for node, deps in list(self.node_deps.items()):
             if paths & deps:
@@ -221,6 +233,20 @@ class VariantResolver:
             self.children = {k: v for k, v in self.children.items() if k[0] in self.nodes and v in self.nodes}
             self.siblings = {k: v for k, v in self.siblings.items() if k[0] in self.nodes and v in self.nodes}
         return {k: "depends on " + ", ".join(sorted(v)) for k, v in reasons.items()}
+
+    def _spliced(self, pending) -> Unit | None:
+        """The pending leaf's new unit by splicing (None: preprocess it)."""
+        if pending is None:
+            return None
+        unit, edits = pending
+        for path, old in edits.items():
+            try:
+                new = self.pp.cache.get(path)
+            except Exception:      # vanished or unreadable: the walk reports it properly
+                return None
+            if not same_structure(old, new) or (unit := splice_unit(unit, path, old, new)) is None:
+                return None
+        return unit
 
     def _rel(self, path: str) -> str:
         return os.path.relpath(path, self.manifest.root)

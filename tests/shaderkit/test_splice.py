@@ -1,0 +1,73 @@
+"""The edit path: a spliced Unit equals a fresh walk after a code-only edit (property test)."""
+
+from __future__ import annotations
+
+import os
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from shaderkit.preprocess import Preprocessor
+from shaderkit.source import SourceCache
+from shaderkit.splice import same_structure, splice_unit
+
+LEAF_CODE = ["float leaf_a = 1.0;", "// a comment", "", "/* a block\n   comment */ float leaf_b;",
+             "vec2 leaf_c(vec2 p) {\n    return p * 2.0;\n}", "float leaf_d = FOG;"]
+TOP = ('#version 330\n#include "leaf.glsl"\n#if FOG\nfloat fog = leaf_a;\n#elif MODE\nfloat m;\n#else\n'
+       '#include "leaf.glsl"\n#endif\nout vec4 c;\nvoid main() { c = vec4(leaf_a); }\n')
+
+
+def leaf(parts: list[str], guard: bool) -> str:
+    body = "\n".join(parts) + "\n"
+    directives = "#define LEAF_MACRO 1\n#if LEAF_MACRO\nfloat inside_if;\n#endif\n"
+    text = body + directives + body
+    return f"#ifndef LEAF_H\n#define LEAF_H\n{text}#endif\n" if guard else "#pragma once\n" + text
+
+
+def _fresh(root, defines):
+    pp = Preprocessor([str(root)], cache=SourceCache())
+    return pp.preprocess(str(root / "top.frag"), defines=defines, target="gl330", unknown=["MODE"])
+
+
+def _same(a, b):
+    assert a.text == b.text
+    assert a.origin_map.to_json() == b.origin_map.to_json()
+    assert a.files == b.files and a.define_lines == b.define_lines
+    assert {p: list(v) for p, v in a.sources.items()} == {p: list(v) for p, v in b.sources.items()}
+    assert a.canonical_hash == b.canonical_hash
+
+
+@settings(max_examples=60, deadline=None)
+@given(before=st.lists(st.sampled_from(LEAF_CODE), min_size=1, max_size=5),
+       after=st.lists(st.sampled_from(LEAF_CODE), min_size=1, max_size=5),
+       guard=st.booleans(), fog=st.sampled_from(["0", "1"]))
+def test_a_spliced_unit_equals_a_fresh_walk(tmp_path_factory, before, after, guard, fog):
+    root = tmp_path_factory.mktemp("p")
+    (root / "top.frag").write_text(TOP)
+    (root / "leaf.glsl").write_text(leaf(before, guard))
+    pp = Preprocessor([str(root)])
+    old_unit = pp.preprocess(str(root / "top.frag"), defines={"FOG": fog}, target="gl330", unknown=["MODE"])
+    path = os.path.realpath(root / "leaf.glsl")
+    old_scan = pp.cache.get(path)
+    (root / "leaf.glsl").write_text(leaf(after, guard))
+    pp.cache.invalidate(path)
+    new_scan = pp.cache.get(path)
+    fresh = _fresh(root, {"FOG": fog})
+    if not same_structure(old_scan, new_scan):
+        return
+    spliced = splice_unit(old_unit, path, old_scan, new_scan)
+    assert spliced is not None
+    _same(spliced, fresh)
+
+
+def test_splice_declines_what_it_cannot_be_sure_of(tmp_path):
+    (tmp_path / "top.frag").write_text('#version 330\n#include "leaf.glsl"\n')
+    (tmp_path / "leaf.glsl").write_text("int a = __LINE__;\n")
+    pp = Preprocessor([str(tmp_path)])
+    unit = pp.preprocess(str(tmp_path / "top.frag"))
+    path = os.path.realpath(tmp_path / "leaf.glsl")
+    scan = pp.cache.get(path)
+    assert splice_unit(unit, path, scan, scan) is None            # __LINE__ depends on positions
+    (tmp_path / "other.glsl").write_text("#if 1\nint b;\n#endif\n")
+    other = pp.cache.get(os.path.realpath(tmp_path / "other.glsl"))
+    assert not same_structure(scan, other)
