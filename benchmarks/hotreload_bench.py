@@ -324,6 +324,46 @@ def throughput(seconds: float, clients: int) -> dict:
 
 
 # -- entry point -----------------------------------------------------------------------------
+def republish(edits: int) -> dict:
+    """The project's own shaders under the server's build (the work between snapshot and
+    publish), default sets: a code-only edit and a directive edit of ``encoder.glsl``, which
+    every stage that decodes normals includes.  Each edit is a new snapshot, as the watcher
+    hands over."""
+    from shaderkit.resources import bundled_shader_root
+    from shaderkit.server.build import SnapshotBuilder
+    from shaderkit.server.config import ServerConfig
+    from shaderkit.server.snapshot import read_snapshot
+
+    config = ServerConfig()
+    with tempfile.TemporaryDirectory() as tmp:
+        root = os.path.join(tmp, "shaders")
+        import shutil
+        shutil.copytree(bundled_shader_root(), root, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+
+        def snap():
+            return read_snapshot(root, extensions=config.extensions, max_file_bytes=config.max_file_bytes,
+                                 max_tree_bytes=config.max_tree_bytes, max_files=config.max_files)
+
+        builder = SnapshotBuilder(variants="used")
+        start = time.perf_counter()
+        first = builder.build(snap())
+        out = {"cold_build_s": round(time.perf_counter() - start, 3),
+               "variants": sum(len(p["variants"]) for p in first.programs.values())}
+        path = os.path.join(root, "encoder.glsl")
+        for kind in ("code-only", "directive"):
+            times = []
+            for k in range(edits):
+                with open(path, "a", encoding="utf-8") as fh:
+                    fh.write(f"\nfloat shaderkit_bench_{kind[0]}{k}() {{ return {k}.0; }}\n" if kind == "code-only"
+                             else f"\n#define SHADERKIT_BENCH_{k} {k}\n")
+                result = builder.build(snap())
+                if not result.ok:
+                    raise RuntimeError(f"the edited project does not build: {result.errors[:1]}")
+                times.append(result.seconds)
+            out[kind] = _summary(times)
+    return out
+
+
 def main(argv) -> int:
     parser = argparse.ArgumentParser(prog="cli.py bench hotreload", description=__doc__.split("\n")[0])
     parser.add_argument("--edits", type=int, default=100, help="edits per client mode (default 100)")
@@ -333,6 +373,8 @@ def main(argv) -> int:
     parser.add_argument("--mesa-cache", action="store_true",
                         help="keep Mesa's disk shader cache on (a rerun then skips llvmpipe's JIT)")
     parser.add_argument("--skip-throughput", action="store_true")
+    parser.add_argument("--project-edits", type=int, default=10,
+                        help="edits of the project's encoder.glsl per kind, timed through the server's build")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     out = {"edits_per_mode": args.edits, "frame_ms": args.frame_ms, "cpus": os.cpu_count(),
@@ -342,6 +384,8 @@ def main(argv) -> int:
     out["target"] = {"longpoll_p95_ms": 100, "measured_p95_ms": lp["stages"]["save->pixel"].get("p95_ms"),
                      "met": (lp["stages"]["save->pixel"].get("p95_ms", 1e9) <= 100 and lp["lost"] == 0
                              and lp["torn"] == 0 and lp["in_order"])}
+    if args.project_edits:
+        out["project_republish"] = republish(args.project_edits)
     if not args.skip_throughput:
         out["throughput"] = throughput(args.seconds, args.clients)
     save_results("hotreload", out)
@@ -359,6 +403,13 @@ def _print(out: dict) -> None:
         for stage, s in res["stages"].items():
             if s.get("n"):
                 print(f"  {stage:20} p50 {s['p50_ms']:7.1f} ms  p95 {s['p95_ms']:7.1f} ms  max {s['max_ms']:7.1f} ms")
+    r = out.get("project_republish")
+    if r:
+        print(f"project shaders, default sets ({r['variants']} variants): cold build {r['cold_build_s']} s")
+        for kind in ("code-only", "directive"):
+            s = r[kind]
+            print(f"  {kind:10} edit of encoder.glsl -> built: p50 {s['p50_ms']:7.1f} ms  p95 {s['p95_ms']:7.1f} ms"
+                  f"  (target <= 200 ms)")
     t = out.get("throughput")
     if t:
         for name in ("nginx", "http.server", "shaderkit serve"):
