@@ -106,6 +106,8 @@ def cmd_variants(args) -> int:
     from shaderkit.variants import VariantResolver
 
     manifest = load_manifest(_manifest_path(_root(args)))
+    for warning in manifest.scenes.warnings:
+        print(warning, file=sys.stderr)
     names = [args.program] if args.program else sorted(manifest.programs)
     for name in names:
         if name not in manifest.programs:
@@ -133,8 +135,10 @@ def cmd_variants(args) -> int:
 def cmd_build(args) -> int:
     from shaderkit.build import build_bundle
 
-    build_bundle(_manifest_path(_root(args)), _variant_selection(args.variants),
-                 targets=None if args.target in (None, "all") else [args.target], out_dir=args.out)
+    counts = build_bundle(_manifest_path(_root(args)), _variant_selection(args.variants),
+                          targets=None if args.target in (None, "all") else [args.target], out_dir=args.out)
+    for warning in counts.get("warnings", ()):
+        print(warning, file=sys.stderr)
     return 0
 
 
@@ -166,9 +170,13 @@ def _served_variants(value: str):
 
 def cmd_serve(args) -> int:
     from shaderkit.server import ServerConfig, run
+    from shaderkit.server.config import DEFAULT_ORIGINS
 
     return run(ServerConfig(root=_root(args), host=args.host, port=args.port,
-                            debounce_ms=args.debounce_ms, variants=_served_variants(args.variants)))
+                            debounce_ms=args.debounce_ms, variants=_served_variants(args.variants),
+                            allowed_origins=DEFAULT_ORIGINS + tuple(args.allow_origin),
+                            allowed_hosts=tuple(args.allow_host),
+                            max_connections=args.max_connections))
 
 
 # command -> (module in cli/, its main, help); imported on use, so the others start without numpy
@@ -179,6 +187,9 @@ DELEGATED = {
                 "frame profiler: per-stage timers over N frames, table and PNG chart"),
     "sun": ("scene", "sun_main", "sun position and light direction at a place and time (LAT LON TIME)"),
     "url": ("scene", "url_main", "decode or encode the web build's URL scene state"),
+    "tiles": ("tiles", "main", "write a DEM's {z}/{x}/{y}.png height-tile pyramid (parallel, resumable)"),
+    "view": ("view", "main", "the desktop viewer: a window running render's pipeline (orbit, presets, "
+                             "hot reload, panel)"),
 }
 
 
@@ -247,6 +258,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variants", default="used",
                    metavar="used|all|defaults|SET[,SET]|FILE",
                    help="which variants each revision resolves: " + VARIANTS_HELP + " (default: used)")
+    p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                   help="another web origin that may read (CORS) and post diagnostics, e.g. "
+                        "https://app.example or http://devbox:* (repeatable; loopback ones always may)")
+    p.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                   help="another Host name served while bound to loopback (repeatable; "
+                        "others get 421, against DNS rebinding)")
+    p.add_argument("--max-connections", type=int, default=1024, metavar="N",
+                   help="open connections at most; beyond, 503 (default 1024, and below the "
+                        "descriptor limit)")
     p.set_defaults(func=cmd_serve)
 
     # numpy-backed commands parse their own options (see main)

@@ -79,6 +79,9 @@ def build_bundle(manifest_path: str, which="used", targets=None, out_dir: str = 
         builder = IncrementalBuilder(manifest_path, variants=which, targets=targets)
         total = len(builder.targets) * sum(len(select_keys(builder.resolver, p, which))
                                            for p in builder.manifest.programs.values())
+        if total == 0:   # an empty bundle is an error, not a success
+            raise UsageError(f"--variants {which if isinstance(which, str) else 'FILE'}: the selection "
+                             f"reaches no variant of {manifest_path}")
         with Progress(total, "build", "variant") as bar:
             builds = builder.build(bar.update)
             counts = write_bundle(builds, builder.manifest, out_dir)
@@ -86,6 +89,7 @@ def build_bundle(manifest_path: str, which="used", targets=None, out_dir: str = 
             bar.summary = (f"wrote {out_dir}: {counts['variants']} variant(s), {counts['programs']} "
                            f"program(s), {counts['blobs']} unique text(s), {counts['files_written']} "
                            f"file(s) changed in {bar.seconds:.1f} s")
+        counts["warnings"] = list(builder.manifest.scenes.warnings)
         return counts
     manifest = load_manifest(manifest_path)
     targets = tuple(sorted(targets or manifest.targets))
@@ -97,6 +101,7 @@ def build_bundle(manifest_path: str, which="used", targets=None, out_dir: str = 
         bar.summary = (f"wrote {out_dir}: {counts['variants']} variant(s), {counts['programs']} program(s), "
                        f"{counts['blobs']} residual text(s), {counts['bytes'] / 1e3:,.0f} kB, "
                        f"{counts['files_written']} file(s) changed in {bar.seconds:.1f} s")
+    counts["warnings"] = list(manifest.scenes.warnings)
     return counts
 
 
