@@ -20,8 +20,11 @@ from __future__ import annotations
 import asyncio
 import logging
 import os
+import signal
 import sys
-from dataclasses import dataclass
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
 
 import jinja2
 from aiohttp import web
@@ -37,6 +40,7 @@ from .routes import setup_routes
 from .watch import TreeWatcher
 
 __all__ = ["ServerConfig", "ServerError", "ServerConfigError", "create_app", "run", "start_server", "templates",
+           "raise_fd_limit", "ConnectionLimiter",
            "RunningServer"]
 
 log = logging.getLogger("shaderkit.server")
@@ -59,13 +63,26 @@ def create_app(config: ServerConfig) -> web.Application:
     app[keys.store] = store
     app[keys.reloader] = Reloader(config, store)
     app[keys.connections] = ConnectionRegistry(config.max_waiters)
-    app[keys.diagnostics] = DiagnosticsBoard(config.max_clients, config.max_reports_per_client)
+    app[keys.diagnostics] = DiagnosticsBoard(config.max_clients, config.max_reports_per_client,
+                                             config.max_client_report_bytes, config.max_report_bytes)
+    app[keys.report_jobs] = {"n": 0, "executor": None}
     app[keys.templates] = templates()
     setup_routes(app)
     app.on_response_prepare.append(add_headers)
     app.on_shutdown.append(_wake_waiters)
     app.cleanup_ctx.append(_watch_and_build)
+    app.cleanup_ctx.append(_report_thread)
     return app
+
+
+async def _report_thread(app: web.Application):
+    """One thread maps big client logs, so they never hold the event loop (nor pile up threads)."""
+    jobs = app[keys.report_jobs]
+    jobs["executor"] = ThreadPoolExecutor(max_workers=1, thread_name_prefix="shaderkit-reports")
+    try:
+        yield
+    finally:
+        await asyncio.to_thread(jobs["executor"].shutdown, wait=True)
 
 
 async def _watch_and_build(app: web.Application):
@@ -89,12 +106,137 @@ async def _wake_waiters(app: web.Application) -> None:
     app[keys.store].close()     # long-polls and event streams end instead of holding shut-down
 
 
+FD_RESERVE = 128        # descriptors kept for the watcher, snapshot reads, logs, threads
+REFUSAL = (b"HTTP/1.1 503 Service Unavailable\r\nContent-Type: application/json\r\n"
+           b"Retry-After: 1\r\nConnection: close\r\nContent-Length: 64\r\n\r\n"
+           + b'{"error": "too many open connections", "status": 503}'.ljust(63) + b"\n")
+
+
+def raise_fd_limit() -> int:
+    """Raise the soft RLIMIT_NOFILE to the hard one where allowed; the soft limit in force."""
+    try:
+        import resource
+    except ImportError:     # not POSIX
+        return 1 << 16
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    wanted = hard if hard != resource.RLIM_INFINITY else max(soft, 1 << 16)
+    if soft != resource.RLIM_INFINITY and soft < wanted:
+        try:
+            resource.setrlimit(resource.RLIMIT_NOFILE, (wanted, hard))
+            soft = wanted
+        except (ValueError, OSError):
+            pass
+    return soft if soft != resource.RLIM_INFINITY else 1 << 20
+
+
+@dataclass
+class ConnectionLimiter:
+    """Open TCP connections, capped below the descriptor limit: over the cap a connection
+    gets a canned 503 and is closed at once, without a handler, a log line or a traceback."""
+    cap: int
+    open: int = 0
+    refused: int = 0
+    peak: int = 0
+    _warned: float = field(default=0.0, repr=False)
+
+    def protocol(self, factory):
+        return lambda: _Guard(self, factory)
+
+    def refuse(self, transport) -> None:
+        self.refused += 1
+        now = time.monotonic()
+        if now - self._warned > 10:      # one line per 10 s however hard the flood
+            self._warned = now
+            log.warning("%d open connections (limit %d): refusing new ones (%d so far)",
+                        self.open, self.cap, self.refused)
+        try:
+            transport.write(REFUSAL)
+        finally:
+            transport.close()
+
+
+class _Guard(asyncio.Protocol):
+    """Counts a connection and hands it to aiohttp's handler, or refuses it over the cap."""
+    __slots__ = ("limiter", "factory", "inner")
+
+    def __init__(self, limiter: ConnectionLimiter, factory):
+        self.limiter, self.factory, self.inner = limiter, factory, None
+
+    def connection_made(self, transport) -> None:
+        lim = self.limiter
+        if lim.open >= lim.cap:
+            lim.refuse(transport)
+            return
+        lim.open += 1
+        lim.peak = max(lim.peak, lim.open)
+        self.inner = self.factory()
+        self.inner.connection_made(transport)
+
+    def data_received(self, data: bytes) -> None:
+        if self.inner is not None:
+            self.inner.data_received(data)
+
+    def eof_received(self):
+        return self.inner.eof_received() if self.inner is not None else None
+
+    def pause_writing(self) -> None:
+        if self.inner is not None:
+            self.inner.pause_writing()
+
+    def resume_writing(self) -> None:
+        if self.inner is not None:
+            self.inner.resume_writing()
+
+    def connection_lost(self, exc) -> None:
+        inner, self.inner = self.inner, None
+        if inner is not None:
+            self.limiter.open -= 1
+            inner.connection_lost(exc)
+
+
+class _GuardedSite(web.TCPSite):
+    """``TCPSite`` whose connections go through a ``ConnectionLimiter``."""
+
+    def __init__(self, runner: web.AppRunner, host: str, port: int, limiter: ConnectionLimiter):
+        super().__init__(runner, host, port)
+        self.limiter = limiter
+
+    async def start(self) -> None:
+        await web.BaseSite.start(self)
+        server = self._runner.server
+        assert server is not None
+        self._server = await asyncio.get_running_loop().create_server(
+            self.limiter.protocol(server), self._host, self._port, backlog=self._backlog,
+            reuse_address=self._reuse_address, reuse_port=self._reuse_port)
+        self._bound_port = self._server.sockets[0].getsockname()[1] if self._server.sockets else self._port
+
+
+def _quiet_accept_errors(loop: asyncio.AbstractEventLoop, previous):
+    """asyncio logs a traceback per failed accept() (EMFILE): one line per 10 s instead."""
+    last = [0.0]
+
+    def handler(loop, context):
+        exc = context.get("exception")
+        if isinstance(exc, OSError) and "accept" in str(context.get("message", "")):
+            now = time.monotonic()
+            if now - last[0] > 10:
+                last[0] = now
+                log.warning("cannot accept connections: %s", exc.strerror or exc)
+            return
+        if previous is not None:
+            previous(loop, context)
+        else:
+            loop.default_exception_handler(context)
+    return handler
+
+
 @dataclass
 class RunningServer:
     app: web.Application
     runner: web.AppRunner
     host: str
     port: int
+    limiter: ConnectionLimiter | None = None
 
     @property
     def url(self) -> str:
@@ -110,29 +252,54 @@ class RunningServer:
 async def start_server(config: ServerConfig) -> RunningServer:
     """Serve ``config`` in the running loop (port 0: an ephemeral one); ``await s.close()``."""
     app = create_app(config)
-    runner = web.AppRunner(app, access_log=None, shutdown_timeout=5)
+    soft = raise_fd_limit()
+    limiter = ConnectionLimiter(max(8, min(config.max_connections, soft - FD_RESERVE)))
+    loop = asyncio.get_running_loop()
+    previous = loop.get_exception_handler()
+    if getattr(previous, "__name__", "") != "handler":
+        loop.set_exception_handler(_quiet_accept_errors(loop, previous))
+    # handler_cancellation: a waiting handler ends the moment its client disconnects;
+    # keepalive_timeout: idle connections, and connections that never finish a request head
+    runner = web.AppRunner(app, access_log=None, shutdown_timeout=5, handler_cancellation=True,
+                           keepalive_timeout=config.idle_timeout_s)
     await runner.setup()
     try:
-        site = web.TCPSite(runner, config.host, config.port)
+        site = _GuardedSite(runner, config.host, config.port, limiter)
         await site.start()
     except OSError as err:
         await runner.cleanup()
         raise ServerError(f"cannot listen on {config.host}:{config.port}: {err.strerror}") from None
     port = runner.addresses[0][1]
-    return RunningServer(app, runner, config.host, port)
+    return RunningServer(app, runner, config.host, port, limiter)
 
 
 def run(config: ServerConfig) -> int:
-    """Serve until interrupted (the ``serve`` command); returns the exit code."""
+    """Serve until interrupted (the ``serve`` command); returns the exit code (0 on Ctrl+C
+    or SIGTERM: both stop the server cleanly)."""
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO, format="shaderkit: %(message)s", stream=sys.stderr)
     if not config.loopback_only:
         log.warning("listening on %s: the shader sources are readable from the network", config.host)
-    app = create_app(config)
-    url = f"http://{config.host}:{config.port}/"
+
+    async def serve() -> None:
+        server = await start_server(config)
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(sig, stop.set)
+            except (NotImplementedError, RuntimeError):   # not the main thread, or Windows
+                pass
+        log.info("serving %s on %s/ (Ctrl+C to stop; at most %d connections)", config.root,
+                 server.url, server.limiter.cap)
+        try:
+            await stop.wait()
+        finally:
+            log.info("stopping")
+            await server.close()
+
     try:
-        web.run_app(app, host=config.host, port=config.port, access_log=None, shutdown_timeout=5,
-                    print=lambda _: log.info("serving %s on %s (Ctrl+C to stop)", config.root, url))
-    except OSError as err:
-        raise ServerError(f"cannot listen on {config.host}:{config.port}: {err.strerror}") from None
+        asyncio.run(serve())
+    except KeyboardInterrupt:       # a second Ctrl+C while stopping
+        return 130
     return 0

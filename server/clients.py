@@ -1,4 +1,10 @@
-"""Who is connected (long-polls, event streams) and a hard cap on how many may wait at once."""
+"""Who is connected (long-polls, event streams) and a hard cap on how many may wait at once.
+
+A slot is held by a handler while it waits; the handler watches its connection (see
+``routes._gone``) and leaves within ``GONE_CHECK_S`` of the client closing it, and
+``summary()`` / ``acquire()`` drop any slot whose transport is already closed, so a client
+that went away never keeps a slot nor shows as connected.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +12,9 @@ import itertools
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Callable
+
+GONE_CHECK_S = 0.25        # how often a waiting handler looks whether its client is still there
 
 
 class TooManyWaiters(Exception):
@@ -20,6 +29,7 @@ class Connection:
     remote: str
     user_agent: str
     since: float = field(default_factory=time.time)
+    alive: Callable[[], bool] = field(default=lambda: True, repr=False, compare=False)
 
 
 class ConnectionRegistry:
@@ -32,10 +42,15 @@ class ConnectionRegistry:
         self._ids = itertools.count(1)
         self.max_seen = 256
 
-    def acquire(self, kind: str, client: str, remote: str, user_agent: str) -> Connection:
+    def acquire(self, kind: str, client: str, remote: str, user_agent: str,
+                alive: Callable[[], bool] | None = None) -> Connection:
+        if len(self.open) >= self.limit:
+            self.prune()
         if len(self.open) >= self.limit:
             raise TooManyWaiters(f"{len(self.open)} clients are waiting already (limit {self.limit})")
         conn = Connection(next(self._ids), kind, client, remote, user_agent[:200])
+        if alive is not None:
+            conn.alive = alive
         self.open[conn.ident] = conn
         self.touch(client)
         return conn
@@ -44,9 +59,15 @@ class ConnectionRegistry:
         self.open.pop(conn.ident, None)
         self.touch(conn.client)
 
+    def prune(self) -> None:
+        """Forget slots whose connection is closed (their handler leaves soon after)."""
+        for conn in [c for c in self.open.values() if not c.alive()]:
+            self.release(conn)
+
     @contextmanager
-    def waiting(self, kind: str, client: str, remote: str, user_agent: str):
-        conn = self.acquire(kind, client, remote, user_agent)
+    def waiting(self, kind: str, client: str, remote: str, user_agent: str,
+                alive: Callable[[], bool] | None = None):
+        conn = self.acquire(kind, client, remote, user_agent, alive)
         try:
             yield conn
         finally:
@@ -59,6 +80,7 @@ class ConnectionRegistry:
             self.seen.pop(next(iter(self.seen)))
 
     def summary(self) -> list[dict]:
+        self.prune()
         by_client: dict[str, dict] = {}
         for conn in self.open.values():
             entry = by_client.setdefault(conn.client, {

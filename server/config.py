@@ -43,6 +43,13 @@ class ServerConfig:
     keep_revisions: int = 16                 # older revisions: 410 Gone
     max_clients: int = 64                    # diagnostics kept for this many clients
     max_reports_per_client: int = 32
+    max_client_report_bytes: int = 1024 * 1024       # stored reports of one client (oldest go)
+    max_report_bytes: int = 16 * 1024 * 1024         # stored reports of all clients together
+    max_page_bytes: int = 1024 * 1024                # one GET /diagnostics page (then ?page=N+1)
+    max_connections: int = 1024              # open TCP connections (beyond: 503 and closed)
+    idle_timeout_s: float = 15.0             # keep-alive idle, and time to send a request head
+    body_timeout_s: float = 10.0             # time to send a request body
+    allowed_hosts: tuple[str, ...] = ()      # Host names served besides loopback ones
     max_file_bytes: int = 4 * 1024 * 1024
     max_tree_bytes: int = 64 * 1024 * 1024
     max_files: int = 4096
@@ -63,11 +70,18 @@ class ServerConfig:
                                     "of {'program': NAME, 'defines': {...}} requests")
         for name in ("max_body_bytes", "max_waiters", "keep_revisions", "max_clients",
                      "max_reports_per_client", "max_file_bytes", "max_tree_bytes", "max_files",
-                     "max_build_errors"):
+                     "max_build_errors", "max_client_report_bytes", "max_report_bytes",
+                     "max_page_bytes", "max_connections"):
             if getattr(self, name) < 1:
                 raise ServerConfigError(f"{name} must be at least 1")
         if not 0 < self.default_longpoll_s <= self.max_longpoll_s:
             raise ServerConfigError("default_longpoll_s must be in (0, max_longpoll_s]")
+        for name in ("idle_timeout_s", "body_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ServerConfigError(f"{name} must be > 0")
+        for host in self.allowed_hosts:
+            if not host or any(c in host for c in "/ \t"):
+                raise ServerConfigError(f"allowed host {host!r} is not a host name")
         for origin in self.allowed_origins:
             if origin != "*" and "://" not in origin:
                 raise ServerConfigError(f"allowed origin {origin!r} is not '*' or scheme://host[:port]")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import re
 
@@ -16,7 +17,9 @@ CORS_REQUEST_HEADERS = "Content-Type, If-None-Match, Last-Event-ID, Cache-Contro
 CORS_EXPOSE = "ETag, X-Shaderkit-Revision, X-Shaderkit-Epoch, Retry-After"
 
 _ERRORS = {400: web.HTTPBadRequest, 403: web.HTTPForbidden, 404: web.HTTPNotFound,
-           409: web.HTTPConflict, 410: web.HTTPGone, 503: web.HTTPServiceUnavailable}
+           408: web.HTTPRequestTimeout, 409: web.HTTPConflict, 410: web.HTTPGone,
+           421: web.HTTPMisdirectedRequest, 503: web.HTTPServiceUnavailable}
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 
 
 def fail(status: int, reason: str, **headers) -> web.HTTPException:
@@ -88,11 +91,59 @@ def origin_allowed(origin: str, allowed: tuple[str, ...]) -> bool:
     return False
 
 
+def host_name(header: str) -> str:
+    """The name of a ``Host`` header: ``[::1]:80`` -> ``::1``, ``LocalHost.:80`` -> ``localhost``."""
+    header = header.strip().lower()
+    if header.startswith("["):
+        return header[1:header.find("]")] if "]" in header else header
+    name, sep, port = header.rpartition(":")
+    if sep and port.isdigit() and ":" not in name:
+        header = name
+    return header.rstrip(".")
+
+
+def loopback_host(name: str, extra: tuple[str, ...] = ()) -> bool:
+    """localhost, 127.x.y.z, ::1, or one of ``extra`` (``--allow-host``)."""
+    if name == "localhost" or name in extra:
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False
+
+
+_host_verdicts: dict[tuple, bool] = {}     # (Host header, allowed hosts) -> served; bounded
+
+
+def host_allowed(header: str | None, extra: tuple[str, ...]) -> bool:
+    """DNS rebinding: a loopback-bound server serves loopback host names only (no Host: any)."""
+    if not header:
+        return True        # HTTP/1.0 without Host; a browser always sends one
+    key = (header, extra)
+    verdict = _host_verdicts.get(key)
+    if verdict is None:
+        verdict = loopback_host(host_name(header), tuple(h.lower().rstrip(".") for h in extra))
+        if len(_host_verdicts) >= 512:
+            _host_verdicts.clear()
+        _host_verdicts[key] = verdict
+    return verdict
+
+
 @web.middleware
 async def cors_preflight(request: web.Request, handler):
-    """Answer CORS preflights here; the router would call them 405."""
-    if request.method == "OPTIONS" and "Access-Control-Request-Method" in request.headers:
-        config = request.app[keys.config]
+    """The Host check (DNS rebinding), the Origin check of writes (cross-site POSTs), and
+    CORS preflights, which the router would call 405."""
+    config = request.app[keys.config]
+    headers = request.headers
+    if config.loopback_only and not host_allowed(headers.get("Host"), config.allowed_hosts):
+        raise fail(421, f"host {host_name(headers.get('Host', ''))!r} is not served here "
+                        "(loopback names only; --allow-host adds names)")
+    if request.method not in SAFE_METHODS:
+        origin = headers.get("Origin")
+        # Native clients send no Origin; a browser always does on a cross-site POST
+        if origin is not None and not origin_allowed(origin, config.allowed_origins):
+            raise fail(403, f"origin {origin or '(empty)'} may not post here (--allow-origin adds one)")
+    if request.method == "OPTIONS" and "Access-Control-Request-Method" in headers:
         origin = request.headers.get("Origin", "")
         wanted = request.headers["Access-Control-Request-Method"].upper()
         if not origin_allowed(origin, config.allowed_origins):

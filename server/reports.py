@@ -3,24 +3,29 @@
 The server compiles nothing; a client (browser, phone, another GPU) compiles the blobs of
 revision N and posts the raw driver log.  The log is mapped with the very units that revision
 served, so the line numbers are those of the text the client compiled.  The newest report
-per client and program variant is kept, for a bounded number of clients.
+per client and program variant is kept, for a bounded number of clients and bytes: each
+report is stored as its JSON bytes (encoded once) plus a short preview for the status page,
+and the oldest reports go first when a client or the board is over its byte budget.
 """
 
 from __future__ import annotations
 
+import json
 import re
 import time
 from collections import OrderedDict
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 from shaderkit.diagnostics import parse_log, remap
 
-from .build import diagnostic_dict, rel_path
+from .build import diagnostic_dict, rel_path, render_diagnostic
 from .revisions import Revision, RevisionStore
 
 _CLIENT = re.compile(r"[\w.:@+\- ]{1,64}")
 _SECTION = re.compile(r"^(\w+)_shader\n=+\n", re.M)       # moderngl: "fragment_shader\n=====\n"
 MAX_DIAGNOSTICS = 200
+MAX_TEXT = 1000            # characters kept of a diagnostic's message, raw line, source line
+PREVIEW = 3                # diagnostics per report rendered on the status page
 _FIELDS = {"client", "revision", "program", "variant", "defines", "target", "stage", "log", "logs",
            "vendor", "renderer", "format"}
 
@@ -47,14 +52,13 @@ def _text(body: dict, key: str, limit: int, required: bool = False) -> str | Non
 
 def map_report(body, store: RevisionStore, fallback_client: str) -> dict:
     """One validated, mapped report (raises ``BadReport``)."""
+    return map_for_revision(body, report_revision(body, store), fallback_client)
+
+
+def report_revision(body, store: RevisionStore) -> Revision:
+    """The revision a report is about (event loop: reads the store); raises ``BadReport``."""
     if not isinstance(body, dict):
         raise BadReport(400, "expected a JSON object")
-    unknown = set(body) - _FIELDS
-    if unknown:
-        raise BadReport(400, f"unknown field(s) {sorted(unknown)}")
-    client = _text(body, "client", 64) or fallback_client
-    if not _CLIENT.fullmatch(client):
-        raise BadReport(400, "'client' may hold letters, digits and . : @ + - _ space, 1-64 of them")
     number = body.get("revision")
     if isinstance(number, bool) or not isinstance(number, int):
         raise BadReport(400, "'revision' must be an integer (the revision the client compiled)")
@@ -63,6 +67,20 @@ def map_report(body, store: RevisionStore, fallback_client: str) -> dict:
         raise BadReport(410 if 0 < number < store.current.number else 404,
                         f"revision {number} is not served (current {store.current.number}, "
                         f"oldest kept {min(store.history, default=0)})")
+    return rev
+
+
+def map_for_revision(body, rev: Revision, fallback_client: str) -> dict:
+    """Validate and map a report against ``rev`` (touches nothing shared: any thread)."""
+    if not isinstance(body, dict):
+        raise BadReport(400, "expected a JSON object")
+    unknown = set(body) - _FIELDS
+    if unknown:
+        raise BadReport(400, f"unknown field(s) {sorted(unknown)}")
+    client = _text(body, "client", 64) or fallback_client
+    if not _CLIENT.fullmatch(client):
+        raise BadReport(400, "'client' may hold letters, digits and . : @ + - _ space, 1-64 of them")
+    number = rev.number
     program = _text(body, "program", 200, required=True)
     entry = rev.programs.get(program)
     if entry is None:
@@ -78,9 +96,12 @@ def map_report(body, store: RevisionStore, fallback_client: str) -> dict:
     stages = targets[target]["stages"]
     logs = _logs(body, stages)
     fmt = _text(body, "format", 32)
-    diags = []
+    diags, total = [], 0
     for stage, text in logs.items():
-        entries = [replace(d, stage=stage) for d in parse_log(text, vendor=fmt)]
+        parsed = parse_log(text, vendor=fmt)
+        total += len(parsed)
+        # only what is kept is mapped: a huge log costs its parse, not 1000s of remaps
+        entries = [replace(d, stage=stage) for d in parsed[:max(0, MAX_DIAGNOSTICS - len(diags))]]
         unit = rev.blobs.get(stages[stage]) if stage else None
         diags += remap(entries, unit) if unit is not None else entries
     mapped = [_as_dict(d, rev) for d in diags[:MAX_DIAGNOSTICS]]
@@ -89,7 +110,7 @@ def map_report(body, store: RevisionStore, fallback_client: str) -> dict:
             "received": time.time(), "ok": not any(d["severity"] == "error" for d in mapped),
             "errors": sum(d["severity"] == "error" for d in mapped),
             "warnings": sum(d["severity"] == "warning" for d in mapped),
-            "truncated": len(diags) > MAX_DIAGNOSTICS, "diagnostics": mapped}
+            "truncated": total > len(mapped), "diagnostics": mapped}
 
 
 def _variant(body: dict, entry: dict, program: str) -> str:
@@ -143,40 +164,152 @@ def _as_dict(d, rev: Revision) -> dict:
     root = rev.snapshot.root
     path = rel_path(d.path, root)
     return diagnostic_dict(
-        severity=d.severity, message=d.message, path=path, line=d.line, column=d.column,
-        included_from=[(rel_path(p, root), n) for p, n in d.included_from],
-        source_text=d.source_text, stage=d.stage, injected=d.injected,
+        severity=d.severity, message=_cut(d.message), path=path, line=d.line, column=d.column,
+        included_from=[(rel_path(p, root), n) for p, n in d.included_from[:16]],
+        source_text=_cut(d.source_text), stage=d.stage, injected=d.injected,
         output_line=d.output_line, output_column=d.output_column, code=d.code,
-        vendor=d.vendor, raw=d.raw)
+        vendor=d.vendor, raw=_cut(d.raw))
+
+
+def _cut(text):
+    if isinstance(text, str) and len(text) > MAX_TEXT:
+        return text[:MAX_TEXT] + f"... [{len(text) - MAX_TEXT} more characters]"
+    return text
+
+
+def encode(obj) -> bytes:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()
+
+
+@dataclass
+class StoredReport:
+    """One kept report: its JSON (what GET /diagnostics sends) and a status-page preview."""
+    program: str
+    variant: str
+    target: str
+    revision: int
+    ok: bool
+    errors: int
+    warnings: int
+    json: bytes
+    preview: tuple[dict, ...]     # the first PREVIEW diagnostics: {severity, rendered}
+    more: int                     # diagnostics not in the preview
+    size: int                     # bytes counted against the budgets
+
+
+def stored_report(report: dict, max_bytes: int) -> StoredReport:
+    """Encode once (any thread); a report over ``max_bytes`` keeps fewer diagnostics."""
+    body = encode(report)
+    while len(body) > max_bytes and report["diagnostics"]:
+        report = dict(report, truncated=True,
+                      diagnostics=report["diagnostics"][:len(report["diagnostics"]) // 2])
+        body = encode(report)
+    diags = report["diagnostics"]
+    preview = tuple({"severity": d["severity"], "rendered": _cut(render_diagnostic(d))}
+                    for d in diags[:PREVIEW])
+    size = len(body) + sum(len(p["rendered"]) for p in preview) + 512
+    return StoredReport(report["program"], report["variant"], report["target"], report["revision"],
+                        report["ok"], report["errors"], report["warnings"], body, preview,
+                        len(diags) - len(preview), size)
 
 
 class DiagnosticsBoard:
-    """Newest report per (client, program, variant, target); least recently heard clients go."""
+    """Newest report per (client, program, variant, target), bounded three ways: clients
+    (least recently heard go), reports per client, and bytes per client and in all (the
+    oldest reports go first)."""
 
-    def __init__(self, max_clients: int, max_reports: int):
+    def __init__(self, max_clients: int, max_reports: int, max_client_bytes: int = 1 << 20,
+                 max_total_bytes: int = 16 << 20):
         self.max_clients = max_clients
         self.max_reports = max_reports
+        self.max_client_bytes = max_client_bytes
+        self.max_total_bytes = max_total_bytes
         self.clients: OrderedDict[str, dict] = OrderedDict()
+        self.bytes = 0
         self.version = 0
+        self.dropped = 0            # reports dropped to stay within the bounds
 
-    def record(self, report: dict) -> None:
+    def record(self, report: dict, stored: StoredReport | None = None) -> StoredReport:
+        stored = stored or stored_report(report, self.max_client_bytes)
         self.version += 1
         client = self.clients.pop(report["client"], None) or {
-            "client": report["client"], "reports": OrderedDict()}
+            "client": report["client"], "reports": OrderedDict(), "bytes": 0}
         client.update(vendor=report["vendor"], renderer=report["renderer"], last_seen=report["received"])
         reports = client["reports"]
-        key = (report["program"], report["variant"], report["target"])
-        reports.pop(key, None)
-        reports[key] = report
-        while len(reports) > self.max_reports:
-            reports.popitem(last=False)
+        key = (stored.program, stored.variant, stored.target)
+        self._drop(client, key)
+        reports[key] = stored
+        client["bytes"] += stored.size
+        self.bytes += stored.size
+        while len(reports) > self.max_reports or (client["bytes"] > self.max_client_bytes
+                                                  and len(reports) > 1):
+            self._drop(client, next(iter(reports)))
         self.clients[report["client"]] = client
         while len(self.clients) > self.max_clients:
-            self.clients.popitem(last=False)
+            self._forget(next(iter(self.clients)))
+        while self.bytes > self.max_total_bytes and self.clients:
+            oldest = next(iter(self.clients))
+            if oldest == report["client"] and len(self.clients) > 1:
+                oldest = list(self.clients)[1]
+            victim = self.clients[oldest]
+            if len(victim["reports"]) > 1:
+                self._drop(victim, next(iter(victim["reports"])))
+            else:
+                self._forget(oldest)
+        return stored
+
+    def _drop(self, client: dict, key) -> None:
+        old = client["reports"].pop(key, None)
+        if old is not None:
+            client["bytes"] -= old.size
+            self.bytes -= old.size
+            self.dropped += 1
+
+    def _forget(self, name: str) -> None:
+        client = self.clients.pop(name)
+        self.bytes -= client["bytes"]
+        self.dropped += len(client["reports"])
+
+    @staticmethod
+    def _head(c: dict) -> dict:
+        return {"client": c["client"], "vendor": c["vendor"], "renderer": c["renderer"],
+                "last_seen": c["last_seen"], "errors": sum(r.errors for r in c["reports"].values()),
+                "reports_kept": len(c["reports"]), "bytes": c["bytes"]}
+
+    def page(self, offset: int = 0, max_bytes: int = 1 << 20, client: str | None = None,
+             head: dict | None = None) -> bytes:
+        """GET /diagnostics: clients newest first from ``offset``, whole clients up to
+        ``max_bytes`` (at least one); ``next`` is the offset of the following page or null."""
+        names = [n for n in reversed(self.clients) if client is None or n == client]
+        parts, size, k = [], 0, offset
+        while k < len(names):
+            c = self.clients[names[k]]
+            reports = list(reversed(c["reports"].values()))
+            if parts and size + c["bytes"] > max_bytes:
+                break
+            entry = encode(self._head(c))[:-1] + b',"reports":[' + \
+                b",".join(r.json for r in reports) + b"]}"
+            parts.append(entry)
+            size += len(entry)
+            k += 1
+        doc = dict(head or {}, clients_total=len(names), offset=offset,
+                   next=k if k < len(names) else None, bytes_kept=self.bytes,
+                   limits={"clients": self.max_clients, "reports_per_client": self.max_reports,
+                           "client_bytes": self.max_client_bytes, "total_bytes": self.max_total_bytes,
+                           "page_bytes": max_bytes})
+        return encode(doc)[:-1] + b',"clients":[' + b",".join(parts) + b"]}\n"
+
+    def summary(self, clients: int = 16, reports: int = 8) -> list[dict]:
+        """The status page's view: the newest clients and reports, previews only (bounded)."""
+        out = []
+        for name in list(reversed(self.clients))[:clients]:
+            c = self.clients[name]
+            kept = list(reversed(c["reports"].values()))
+            out.append(dict(self._head(c), reports=kept[:reports], more_reports=max(0, len(kept) - reports)))
+        return out
 
     def as_json(self) -> dict:
+        """Everything kept, decoded (tests, tools; the server pages with ``page``)."""
         return {"clients": [
-            {"client": c["client"], "vendor": c["vendor"], "renderer": c["renderer"],
-             "last_seen": c["last_seen"], "errors": sum(r["errors"] for r in c["reports"].values()),
-             "reports": list(reversed(c["reports"].values()))}
+            dict(self._head(c), reports=[json.loads(r.json) for r in reversed(c["reports"].values())])
             for c in reversed(self.clients.values())]}

@@ -15,6 +15,7 @@ import asyncio
 import hashlib
 import secrets
 import time
+from datetime import datetime, timezone
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -39,7 +40,16 @@ class Revision:
 
     def document(self, epoch: str, errors: list) -> dict:
         return manifest_document(self.programs, self.targets, revision=self.number, epoch=epoch,
-                                 files=dict(self.snapshot.digests), errors=errors)
+                                 published=self.published, files=dict(self.snapshot.digests),
+                                 errors=errors)
+
+    @property
+    def published(self) -> str | None:
+        """When the revision was published: ISO-8601 UTC (None for the empty revision 0)."""
+        if not self.number:
+            return None
+        return datetime.fromtimestamp(self.created, timezone.utc).isoformat(timespec="milliseconds") \
+            .replace("+00:00", "Z")
 
 
 @dataclass

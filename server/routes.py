@@ -11,15 +11,18 @@ from aiohttp import web
 
 from . import keys
 from .build import rel_path, render_diagnostic
-from .clients import TooManyWaiters
+from .clients import GONE_CHECK_S, TooManyWaiters
 from .http import JSON, checked_rel_path, etag_matches, fail, json_response, not_modified
-from .reports import BadReport, map_report
+from .reports import BadReport, map_for_revision, report_revision, stored_report
 from .revisions import Revision
 
 _HASH = re.compile(r"[0-9a-f]{64}")
 IMMUTABLE = "public, max-age=31536000, immutable"
 REVALIDATE = "no-cache"
 TEXT = "text/plain"
+INLINE_BODY = 16 * 1024       # reports larger than this are mapped on the report thread
+MAX_PENDING_REPORTS = 8       # reports waiting for the report thread; beyond: 503
+STATUS_CLIENTS, STATUS_REPORTS = 16, 8     # what the status page lists (the rest: /diagnostics)
 
 
 def setup_routes(app: web.Application) -> None:
@@ -31,10 +34,24 @@ def setup_routes(app: web.Application) -> None:
     r.add_get("/origin/{digest}", origin, name="origin")
     r.add_get("/changes", changes, name="changes", allow_head=False)
     r.add_get("/events", events, name="events", allow_head=False)
+    for path in ("/changes", "/events"):      # else HEAD would fall through to the file route
+        r.add_route("HEAD", path, _get_only)
     r.add_get("/diagnostics", get_diagnostics, name="diagnostics")
     r.add_post("/diagnostics", post_diagnostics)
     r.add_get("/shaders/{path:.*}", source_file, name="shader_file")
     r.add_get("/{path:.+}", source_file, name="flat_file")   # the original's http://host:5500/x.frag
+
+
+async def _get_only(request: web.Request) -> web.StreamResponse:
+    raise web.HTTPMethodNotAllowed(request.method, ["GET"])
+
+
+def _alive(request: web.Request):
+    """A check that the client of ``request`` is still connected (its transport open)."""
+    def alive() -> bool:
+        transport = request.transport
+        return transport is not None and not transport.is_closing()
+    return alive
 
 
 def _revision_headers(rev: Revision, **extra) -> dict:
@@ -74,7 +91,15 @@ async def blob(request: web.Request) -> web.StreamResponse:
     headers = {"ETag": etag, "Cache-Control": IMMUTABLE}
     if etag_matches(request, etag):
         return not_modified(etag, **headers)
-    return web.Response(text=unit.text, content_type=TEXT, headers=headers)
+    body = _BLOB_BYTES.get(digest)
+    if body is None:          # encoded once: blobs are immutable
+        if len(_BLOB_BYTES) >= 4096:
+            _BLOB_BYTES.clear()
+        body = _BLOB_BYTES[digest] = unit.text.encode("utf-8")
+    return web.Response(body=body, content_type=TEXT, charset="utf-8", headers=headers)
+
+
+_BLOB_BYTES: dict[str, bytes] = {}
 
 
 async def origin(request: web.Request) -> web.StreamResponse:
@@ -142,12 +167,22 @@ async def changes(request: web.Request) -> web.StreamResponse:
     epoch = request.query.get("epoch") or None
     rev = await store.wait_revision(since, epoch, 0)
     if rev is None and timeout > 0 and not store.closing:
+        alive = _alive(request)
         try:
             with app[keys.connections].waiting("changes", _client_name(request), request.remote or "",
-                                              request.headers.get("User-Agent", "")):
-                rev = await store.wait_revision(since, epoch, timeout)
+                                              request.headers.get("User-Agent", ""), alive):
+                loop = asyncio.get_running_loop()
+                deadline = loop.time() + timeout
+                # in slices: a client that went away frees its slot within GONE_CHECK_S
+                while rev is None and not store.closing and alive():
+                    remaining = deadline - loop.time()
+                    if remaining <= 0:
+                        break
+                    rev = await store.wait_revision(since, epoch, min(remaining, GONE_CHECK_S))
         except TooManyWaiters as err:
             raise fail(503, str(err), **{"Retry-After": "5"}) from None
+        if rev is None and not alive():
+            return web.Response(status=204)     # nobody reads it
     if store.closing:
         raise fail(503, "server is shutting down", **{"Retry-After": "1"})
     if rev is None:
@@ -169,9 +204,10 @@ async def events(request: web.Request) -> web.StreamResponse:
     app = request.app
     config, store, board = app[keys.config], app[keys.store], app[keys.diagnostics]
     registry = app[keys.connections]
+    alive = _alive(request)
     try:
         conn = registry.acquire("events", _client_name(request), request.remote or "",
-                                request.headers.get("User-Agent", ""))
+                                request.headers.get("User-Agent", ""), alive)
     except TooManyWaiters as err:
         raise fail(503, str(err), **{"Retry-After": "5"}) from None
     resp = web.StreamResponse(headers={"Content-Type": "text/event-stream", "Cache-Control": "no-store",
@@ -200,7 +236,17 @@ async def events(request: web.Request) -> web.StreamResponse:
             if board.version != sent_board:
                 sent_board = board.version
                 await send(_sse("diagnostics", {"clients": len(board.clients)}))
-            if not await store.wait_change(version, config.sse_ping_s):
+            loop = asyncio.get_running_loop()
+            ping_at = loop.time() + config.sse_ping_s
+            changed = False
+            while not changed and alive():      # in slices: a closed client leaves at once
+                remaining = ping_at - loop.time()
+                if remaining <= 0:
+                    break
+                changed = await store.wait_change(version, min(remaining, GONE_CHECK_S))
+            if not alive():
+                break
+            if not changed:
                 await send(b": ping\n\n")
     except (ConnectionError, TimeoutError):
         pass   # the client is gone, or too slow to keep
@@ -211,31 +257,69 @@ async def events(request: web.Request) -> web.StreamResponse:
 
 # -- diagnostics --------------------------------------------------------------------------------
 async def post_diagnostics(request: web.Request) -> web.StreamResponse:
-    config = request.app[keys.config]
+    """Origin and Host were checked by the guard middleware (http.cors_preflight)."""
+    app = request.app
+    config = app[keys.config]
     if request.content_length is not None and request.content_length > config.max_body_bytes:
         raise fail(413, f"request body over {config.max_body_bytes} bytes")
-    raw = await request.read()          # client_max_size enforces the limit without a length
+    try:           # client_max_size enforces the limit without a length; a slow body is cut
+        raw = await asyncio.wait_for(request.read(), config.body_timeout_s)
+    except TimeoutError:
+        raise fail(408, f"request body not received within {config.body_timeout_s:g} s") from None
+    jobs = app[keys.report_jobs]
+    big = len(raw) > INLINE_BODY
+    if big and jobs["n"] >= MAX_PENDING_REPORTS:
+        raise fail(503, f"{jobs['n']} reports are being mapped already", **{"Retry-After": "1"})
     try:
-        body = json.loads(raw)
+        body = await _off_loop(jobs, json.loads, raw) if big else json.loads(raw)
     except UnicodeDecodeError:
         raise fail(400, "malformed JSON: not UTF-8") from None
     except ValueError as err:
         raise fail(400, f"malformed JSON: {err}") from None
+    except RecursionError:
+        raise fail(400, "malformed JSON: nested too deeply") from None
+    board = app[keys.diagnostics]
     try:
-        report = map_report(body, request.app[keys.store], request.remote or "unknown")
+        rev = report_revision(body, app[keys.store])
+        fallback = request.remote or "unknown"
+        if len(raw) <= INLINE_BODY:
+            report = map_for_revision(body, rev, fallback)
+            stored = stored_report(report, board.max_client_bytes)
+        else:     # big logs: parse, map and encode off the event loop, one at a time
+            report, stored = await _off_loop(jobs, _map_and_store, body, rev, fallback,
+                                             board.max_client_bytes)
     except BadReport as err:
         raise fail(err.status, err.reason) from None
-    board = request.app[keys.diagnostics]
-    board.record(report)
-    request.app[keys.store].poke()
-    return json_response(report)
+    board.record(report, stored)
+    app[keys.store].poke()
+    return web.Response(body=stored.json + b"\n", content_type=JSON)
+
+
+async def _off_loop(jobs: dict, fn, *args):
+    """Run ``fn`` on the one report thread (counted against MAX_PENDING_REPORTS)."""
+    jobs["n"] += 1
+    try:
+        return await asyncio.get_running_loop().run_in_executor(jobs["executor"], fn, *args)
+    finally:
+        jobs["n"] -= 1
+
+
+def _map_and_store(body, rev, fallback, max_bytes):
+    report = map_for_revision(body, rev, fallback)
+    return report, stored_report(report, max_bytes)
 
 
 async def get_diagnostics(request: web.Request) -> web.StreamResponse:
-    store = request.app[keys.store]
-    return json_response({"revision": store.current.number, "epoch": store.epoch,
-                          **request.app[keys.diagnostics].as_json()},
-                         headers={"Cache-Control": "no-store"})
+    """Paged: whole clients, newest first, up to ``max_page_bytes``; ``?offset=`` from ``next``."""
+    app = request.app
+    store, config = app[keys.store], app[keys.config]
+    raw = request.query.get("offset", "0")
+    if not raw.isdigit():
+        raise fail(400, "'offset' must be a number (the 'next' of the previous page)")
+    client = request.query.get("client") or None
+    body = app[keys.diagnostics].page(int(raw), config.max_page_bytes, client,
+                                      head={"revision": store.current.number, "epoch": store.epoch})
+    return web.Response(body=body, content_type=JSON, headers={"Cache-Control": "no-store"})
 
 
 # -- the status page ----------------------------------------------------------------------------
@@ -251,8 +335,9 @@ async def status_page(request: web.Request) -> web.StreamResponse:
         revision=cur, epoch=store.epoch, programs=programs, root=cur.snapshot.root or app[keys.config].root,
         errors=[dict(d, rendered=render_diagnostic(d)) for d in store.errors],
         status=store.status, reloader=reloader, now=time.time(),
-        connections=app[keys.connections].summary(),
-        clients=app[keys.diagnostics].as_json()["clients"], render=render_diagnostic)
+        connections=app[keys.connections].summary(), limits=app[keys.config],
+        clients=app[keys.diagnostics].summary(STATUS_CLIENTS, STATUS_REPORTS),
+        clients_total=len(app[keys.diagnostics].clients), render=render_diagnostic)
     return web.Response(text=html, content_type="text/html", headers={
         "Cache-Control": "no-store",
         "Content-Security-Policy": "default-src 'none'; style-src 'unsafe-inline'; "

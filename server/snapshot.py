@@ -21,6 +21,10 @@ from types import MappingProxyType
 from typing import Mapping
 
 
+class TreeTooLarge(OSError):
+    """The tree is over ``max_files`` or ``max_tree_bytes``: no snapshot, nothing published."""
+
+
 class Unstable(Exception):
     """The tree changed while it was read, or was written too recently: read it again later."""
 
@@ -32,6 +36,7 @@ class Snapshot:
     digests: Mapping[str, str]             # same keys -> sha1 hex (the file ETag)
     skipped: tuple[str, ...] = ()          # why some paths were left out (symlinks out, size)
     taken_ns: int = field(default=0, compare=False)
+    left_out: Mapping[str, str] = field(default_factory=dict, compare=False)   # rel -> why
 
     def same_content(self, other: "Snapshot | None") -> bool:
         return other is not None and dict(self.digests) == dict(other.digests)
@@ -82,13 +87,24 @@ def read_snapshot(root: str, *, extensions: tuple[str, ...], max_file_bytes: int
             if data is None:
                 continue
             total += len(data)
-            if len(files) >= max_files or total > max_tree_bytes:
-                raise OSError(f"shader root {root} holds more than {max_files} files or "
-                              f"{max_tree_bytes} bytes; refusing to snapshot it")
+            if len(files) >= max_files:
+                raise TreeTooLarge(f"the shader root holds more than {max_files} source files "
+                                   f"(the limit, ServerConfig.max_files): refusing to snapshot it, so edits "
+                                   "are not published "
+                                   "until the tree is back under it")
+            if total > max_tree_bytes:
+                raise TreeTooLarge(f"the shader root's source files are over {max_tree_bytes} bytes "
+                                   f"together (the limit, ServerConfig.max_tree_bytes): refusing to snapshot "
+                                   "it, so edits are not "
+                                   "published until the tree is back under it")
             files[rel] = data
     digests = {rel: hashlib.sha1(data).hexdigest() for rel, data in files.items()}
+    left_out = {}
+    for entry in skipped:
+        rel, _, why = entry.partition(": ")
+        left_out[rel] = why
     return Snapshot(real_root, MappingProxyType(files), MappingProxyType(digests),
-                    tuple(skipped), now)
+                    tuple(skipped), now, MappingProxyType(left_out))
 
 
 def _read_one(full: str, root: str, rel: str, max_bytes: int, skipped: list, now: int,
