@@ -53,6 +53,7 @@ class SnapshotBuilder:
         self.max_errors = max_errors
         self.cache = SourceCache(MemoryLoader({}), max_file_bytes=max_file_bytes)
         self.resolver: VariantResolver | None = None
+        self.clean: dict[int, Unit] = {}    # texts without a live #error (the unit kept: ids stay unique)
         self.last: Snapshot | None = None     # the snapshot the memos are valid for
 
     def build(self, snap: Snapshot) -> BuildResult:
@@ -63,6 +64,8 @@ class SnapshotBuilder:
 
     def _build(self, snap: Snapshot) -> BuildResult:
         changed = snap.changed_paths(self.last)
+        if changed:
+            self.clean = {k: u for k, u in self.clean.items() if not changed & u.files.keys()}
         self.cache.set_loader(MemoryLoader(snap.absolute()))
         old_scans = {path: self.cache.invalidate(path) for path in changed}
         if self.resolver is not None:
@@ -132,9 +135,12 @@ class SnapshotBuilder:
         units = {}
         for stage in program.stages:
             try:
-                units[stage] = self.resolver.stage_unit(program, stage, target, key)
-                d = error_directive(units[stage], snap, program=program.name,
-                                    variant=variant_name(key), target=target, stage=stage)
+                unit = units[stage] = self.resolver.stage_unit(program, stage, target, key)
+                # texts are shared by many variants: look for #error once per text
+                d = None if id(unit) in self.clean else error_directive(
+                    unit, snap, program=program.name, variant=variant_name(key), target=target, stage=stage)
+                if d is None:
+                    self.clean[id(unit)] = unit
             except ShaderkitError as err:
                 d = error_dict(err, snap, program=program.name, variant=variant_name(key),
                                target=target, stage=stage)

@@ -15,12 +15,32 @@ from functools import cached_property
 
 from .origin import Origin, OriginMap
 
-_COMMENTS = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
+COMMENTS = re.compile(r"//[^\n]*|/\*.*?\*/", re.S)
 _CANON_TOKEN = re.compile(r"[A-Za-z_]\w*|\d[\w.]*|\.\d[\w.]*|\n|\S")
 _LINE_BREAKS = re.compile(r"\s*\n\s*")
-_IDENT = re.compile(r"[A-Za-z_]\w*")
+IDENT = re.compile(r"[A-Za-z_]\w*")
 _VERSION = re.compile(r"\s*#\s*version\s+(\d+)(?:\s+(es))?")
 _LINE = re.compile(r"\s*#\s*line\s+(\d+)(?:\s+(\d+))?\s*$")
+
+
+def canonical_tokens(code: str) -> str:
+    """Comment-free code as tokens one space apart, one logical line each, blank lines folded."""
+    return _LINE_BREAKS.sub("\n", " ".join(_CANON_TOKEN.findall(code))).strip("\n ")
+
+
+def close_used(names: set, paste: bool, defines: dict) -> frozenset[str]:
+    """The names a text uses, conservatively: with ``##`` every injected define counts, and so
+    does every define a used define's value names (-D USE=OPT_B)."""
+    used = set(names)
+    if paste:
+        used |= set(defines)
+    todo = [name for name in defines if name in used]
+    while todo:
+        for name in IDENT.findall(defines[todo.pop()]):
+            if name in defines and name not in used:
+                used.add(name)
+                todo.append(name)
+    return frozenset(used)
 
 
 def declared_version(text: str) -> tuple[int, bool] | None:
@@ -125,17 +145,8 @@ class Unit:
             body = "\n".join(l for k, l in enumerate(self.lines, 1) if k not in skip)
         else:
             body = self.text
-        body = _COMMENTS.sub(" ", body)
-        used = set(_IDENT.findall(body))
-        if "##" in body:   # a pasted name (PASTE(OPT_, A)) can be any define: count them all
-            used |= set(self.defines)
-        todo = [name for name in self.defines if name in used]
-        while todo:        # a used define's value can name another (-D USE=OPT_B)
-            for name in _IDENT.findall(self.defines[todo.pop()]):
-                if name in self.defines and name not in used:
-                    used.add(name)
-                    todo.append(name)
-        return frozenset(used)
+        body = COMMENTS.sub(" ", body)
+        return close_used(set(IDENT.findall(body)), "##" in body, self.defines)
 
     @cached_property
     def effective_defines(self) -> dict[str, str]:
@@ -154,9 +165,7 @@ class Unit:
         lines = self.lines
         if dead:
             lines = [l for k, l in enumerate(lines, 1) if k not in dead]
-        body = _COMMENTS.sub(" ", "\n".join(lines).replace("\\\n", ""))
-        # one pass in C: tokens (newlines included) joined by spaces, then blank lines folded
-        return _LINE_BREAKS.sub("\n", " ".join(_CANON_TOKEN.findall(body))).strip("\n ") + "\n"
+        return canonical_tokens(COMMENTS.sub(" ", "\n".join(lines).replace("\\\n", ""))) + "\n"
 
     @cached_property
     def text_hash(self) -> str:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 from .preprocess import Preprocessor
 from .programs import Manifest, ManifestError, Program
+from .pieces import RunPieces
 from .splice import same_structure, splice_unit
 from .unit import Unit
 
@@ -79,6 +80,7 @@ class VariantResolver:
         self.written_axes: set[tuple] = set()             # (file, target, axis) used in code
         self.dropped: list[Unit] = []                     # leaves the last invalidation removed
         self.pending: dict[tuple, tuple] = {}             # leaf -> (old unit, {path: old scan})
+        self.pieces = RunPieces()
         self.log: list[str] = []                          # every preprocess run, in order
 
     # -- keys ----------------------------------------------------------------------------
@@ -175,6 +177,7 @@ class VariantResolver:
             unit = self.pp.preprocess(path, target=target, unknown=rest,
                                       defines={n: v for n, v in assigned if n not in decided},
                                       decided={n: v for n, v in assigned if n in decided})
+        self.pieces.apply(unit)   # identity from per-run pieces that the tree's texts share
         used = unit.used_identifiers
         visible = tuple(n for n in rest if n in used)
         self.nodes[node] = visible

@@ -199,15 +199,21 @@ def profiled_pipeline(ctx, source, profiler: FrameProfiler, **kwargs):
     return ProfiledPipeline(ctx, source, profile=not profiler.gpu, **kwargs)
 
 
-def profile_frames(pipeline, profiler: FrameProfiler, camera, settings, frames: int, warmup: int = 2):
-    """Render ``warmup`` untimed frames (compiles, uploads), then ``frames`` timed ones."""
+def profile_frames(pipeline, profiler: FrameProfiler, camera, settings, frames: int, warmup: int = 2,
+                   tick=None):
+    """Render ``warmup`` untimed frames (compiles, uploads), then ``frames`` timed ones;
+    ``tick(1)`` after each (a progress bar)."""
     for _ in range(warmup):
         pipeline.render(camera, settings)
+        if tick:
+            tick(1)
     for _ in range(frames):
         profiler.begin_frame()
         start = time.perf_counter()
         frame = pipeline.render(camera, settings)
         profiler.end_frame(frame.stats, (time.perf_counter() - start) * 1e3)
+        if tick:
+            tick(1)
     profiler.finish()
     return frame
 

@@ -71,3 +71,36 @@ def test_splice_declines_what_it_cannot_be_sure_of(tmp_path):
     (tmp_path / "other.glsl").write_text("#if 1\nint b;\n#endif\n")
     other = pp.cache.get(os.path.realpath(tmp_path / "other.glsl"))
     assert not same_structure(scan, other)
+
+
+def _whole(unit):
+    """The whole-text passes, on a copy without the pieces' cached values."""
+    from shaderkit.unit import Unit
+
+    fresh = Unit(**{f: getattr(unit, f) for f in ("text", "origin_map", "path", "target", "version", "es",
+                                                   "defines", "files", "tested", "sources", "line_directives",
+                                                   "define_lines", "probes", "decided")})
+    return fresh.canonical_text, fresh.used_identifiers
+
+
+def test_identity_from_run_pieces_equals_the_whole_text_passes(tmp_path):
+    """Every stage text of the project's reachable variants, and texts with comments and
+    continuations across lines: the pieces give the whole-text result or decline."""
+    from shaderkit.build import IncrementalBuilder
+    from shaderkit.pieces import RunPieces
+    from shaderkit.resources import bundled_manifest
+
+    builder = IncrementalBuilder(str(bundled_manifest()), variants="used")
+    units = {id(u): u for b in builder.build().values() for u in b.units.values()}.values()
+    (tmp_path / "lib.glsl").write_text("float a; /* open\n close */ float b;\n#define M(x) \\\n  (x + 1)\n")
+    (tmp_path / "top.frag").write_text('#version 330\n#include "lib.glsl"\n/* x */ int c = M(2);\n')
+    extra = [Preprocessor([str(tmp_path)]).preprocess(str(tmp_path / "top.frag"), defines={"Q": "1"})]
+    applied = 0
+    for unit in [*units, *extra]:
+        pieces = RunPieces()
+        got = pieces.apply(_copy := type(unit)(**{k: v for k, v in unit.__dict__.items()
+                                                   if k in unit.__dataclass_fields__}))
+        if got:
+            applied += 1
+            assert (_copy.canonical_text, _copy.used_identifiers) == _whole(unit)
+    assert applied >= len(units) * 0.9
