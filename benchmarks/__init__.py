@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import statistics
 from pathlib import Path
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
@@ -22,7 +23,20 @@ BENCHMARKS = {
     "effects": "benchmarks.effects_bench",
     "scene": "benchmarks.scene_bench",
     "shadowtruth": "benchmarks.shadow_truth_bench",
+    "tiles": "benchmarks.tiles_bench",
+    "server": "benchmarks.server_bench",
+    "viewer": "benchmarks.viewer_bench",
 }
+
+
+def latency_summary(seconds: list[float]) -> dict:
+    """n, p50, p95 and max in ms of a list of durations in seconds."""
+    ms = sorted(v * 1000 for v in seconds)
+    if not ms:
+        return {"n": 0}
+    p95 = ms[min(len(ms) - 1, max(0, round(0.95 * len(ms)) - 1))]
+    return {"n": len(ms), "p50_ms": round(statistics.median(ms), 2), "p95_ms": round(p95, 2),
+            "max_ms": round(ms[-1], 2)}
 
 
 def save_results(name: str, figures: dict) -> Path:

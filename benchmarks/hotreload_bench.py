@@ -27,13 +27,12 @@ import asyncio
 import json
 import os
 import random
-import statistics
 import subprocess
 import sys
 import tempfile
 import time
 
-from benchmarks import save_results
+from benchmarks import latency_summary, save_results
 
 PROGRAMS = 'targets = ["gl330"]\n\n[programs.probe]\nvertex = "probe.vert"\nfragment = "probe.frag"\n'
 VERT = ("void main() {\n    vec2 p = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));\n"
@@ -120,13 +119,6 @@ def _end(proc: subprocess.Popen) -> None:
 
 
 # -- latency ---------------------------------------------------------------------------------
-def _summary(values: list[float]) -> dict:
-    ms = sorted(v * 1000 for v in values)
-    if not ms:
-        return {"n": 0}
-    p95 = ms[min(len(ms) - 1, max(0, round(0.95 * len(ms)) - 1))]
-    return {"n": len(ms), "p50_ms": round(statistics.median(ms), 2), "p95_ms": round(p95, 2),
-            "max_ms": round(ms[-1], 2)}
 
 
 def _run_edits(url, mode, edits, first_k, writer, ctx, cache, frame_s) -> dict:
@@ -236,7 +228,7 @@ def latency(edits: int, frame_ms: float, mesa_cache: bool = False) -> dict:
                 if a is not None and b is not None:
                     stages[s].append(b - a)
             stages["save->pixel"].append(row["pixel"] - row["write"])
-        res["stages"] = {s: _summary(v) for s, v in stages.items()}
+        res["stages"] = {s: latency_summary(v) for s, v in stages.items()}
         res["in_order"] = order_ok
         res["seen"] = len(stages["save->pixel"])
     return out
@@ -360,7 +352,7 @@ def republish(edits: int) -> dict:
                 if not result.ok:
                     raise RuntimeError(f"the edited project does not build: {result.errors[:1]}")
                 times.append(result.seconds)
-            out[kind] = _summary(times)
+            out[kind] = latency_summary(times)
     return out
 
 

@@ -26,13 +26,12 @@ import json
 import os
 import re
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
 import time
 
-from benchmarks import save_results
+from benchmarks import latency_summary, save_results
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ROOT = os.path.join(REPO, "shaders")
@@ -91,16 +90,9 @@ def probe_main(argv) -> None:
         return lat, failures
 
     lat, failures = asyncio.run(run())
-    print(json.dumps({**summary(lat), "failures": failures}), flush=True)
+    print(json.dumps({**latency_summary(lat), "failures": failures}), flush=True)
 
 
-def summary(values: list[float]) -> dict:
-    ms = sorted(v * 1000 for v in values)
-    if not ms:
-        return {"n": 0}
-    p95 = ms[min(len(ms) - 1, max(0, round(0.95 * len(ms)) - 1))]
-    return {"n": len(ms), "p50_ms": round(statistics.median(ms), 2), "p95_ms": round(p95, 2),
-            "max_ms": round(ms[-1], 2)}
 
 
 def _child(fn: str, *args: str, stderr=None) -> subprocess.Popen:

@@ -22,31 +22,12 @@ from shaderkit.check import check_variants
 from shaderkit.compilers import CompilerSet
 from shaderkit.errors import UsageError
 
+from .test_variants import MANIFEST
+
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 
-MANIFEST = """\
-targets = ["gl330", "es300"]
-
-[axes.MODE]
-values = [0, 1, 2]
-default = 0
-
-[axes.FOG]
-values = [0, 1]
-
-[axes.UNUSED]
-values = [0, 1, 2, 3]
-
-[programs.main]
-vertex = "main.vert"
-fragment = "main.frag"
-axes = ["MODE", "FOG", "UNUSED"]
-
-[programs.other]
-fragment = "other.frag"
-axes = ["FOG"]
-"""
+# the manifest of the variant tests; its main.frag here has a planted error under MODE == 2
 
 FRAG = """\
 #ifdef GL_ES
