@@ -24,6 +24,8 @@ from shaderkit.errors import UsageError
 
 from .test_variants import MANIFEST
 
+pytestmark = pytest.mark.slow   # real schedulers and workers: ~30 s, not in the fast loop
+
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 
