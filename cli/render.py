@@ -14,13 +14,16 @@ from shaderkit.errors import ShaderkitError, UsageError
 from shaderkit.renderer.render import (
     AUSTRIA_PRESET,
     DEFAULT_SIZE,
+    DEFAULT_SUN_ALGORITHM,
     MAX_SIDE,
+    SUN_ALGORITHMS,
     SceneRequest,
     check_frame_counts,
+    check_output,
     profile_scene,
     render_png,
 )
-from shaderkit.renderer.scene.presets import DEFAULT_PRESET, preset_names
+from shaderkit.renderer.scene.presets import DEFAULT_PRESET, REGIONS, presets_help
 from shaderkit.renderer.scene.settings import (
     CURTAIN_MODES,
     OVERLAY_NAMES,
@@ -48,30 +51,45 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _dates_help() -> str:
+    return "; ".join(f"{r.title}: {r.default_date} {r.zone}" for r in REGIONS.values())
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.formatter_class = argparse.ArgumentDefaultsHelpFormatter
     data = parser.add_mutually_exclusive_group()
-    data.add_argument("--dem", metavar="FILE", help="a GeoTIFF (EPSG:4326) or NPZ DEM")
+    data.add_argument("--dem", metavar="FILE",
+                      help="a DEM: GeoTIFF / COG / any raster GDAL reads, in any CRS (reprojected to Web "
+                           "Mercator tiles, bilinear), or an NPZ with a 'crs' key; default: the embedded DEM")
     data.add_argument("--tiles", metavar="DIR_OR_URL",
                       help="height tiles: a folder {z}/{x}/{y}.png, an URL pattern, or 'alpinemaps'")
     parser.add_argument("--ortho", metavar="DIR", help="orthophoto folder {z}/{x}/{y}.jpeg to add")
     parser.add_argument("--cache-dir", metavar="DIR", default=None,
                         help="disk cache for tiles from a server (--tiles URL or alpinemaps)")
     parser.add_argument("--preset", metavar="NAME", default=None,
-                        help=f"camera preset ({', '.join(preset_names())}); default: "
+                        help=f"camera preset, by region: {presets_help()}. Default: "
                              f"{DEFAULT_PRESET} for the embedded DEM, {AUSTRIA_PRESET} otherwise")
-    parser.add_argument("--size", default="x".join(map(str, DEFAULT_SIZE)), metavar="WxH")
+    parser.add_argument("--size", default="x".join(map(str, DEFAULT_SIZE)), metavar="WxH", help="image size")
     parser.add_argument("--overlay", default="none", metavar="NAME|all",
                         help=f"{', '.join(OVERLAYS)} (or the number), or 'all' for a contact sheet")
     parser.add_argument("--quality", type=float, default=0.5,
                         help="tile detail: permissible screen-space error 1/Q pixels (default 0.5)")
-    parser.add_argument("--date", metavar="ISO", help="sun position for this time (default: the "
-                        "UBO's fixed light); without an offset it is local time, see --tz")
+    parser.add_argument("--date", metavar="ISO", help="sun position for this time; without an offset it "
+                        f"is local time, see --tz. Default: the preset's region's time ({_dates_help()}), "
+                        "a low sun whose shadows --shadows shows")
+    parser.add_argument("--sun-algorithm", choices=SUN_ALGORITHMS, default=DEFAULT_SUN_ALGORITHM,
+                        help="spa: NREL SPA; suncalc: the original's port (reproduces its pictures)")
+    parser.add_argument("--fixed-light", action="store_true",
+                        help="the UBO's fixed light (normalize(1,-1,-1)) instead of a sun time "
+                             "(the original without a date)")
     parser.add_argument("--tz", default=None, help="zone of --date (default: the preset's region)")
     parser.add_argument("--url", metavar="QUERY", default=None,
                         help="a web-build URL or its query (config, campos, lookat, date, quality); "
                              "overrides the other scene options (renderer/scene/render_url.py)")
-    parser.add_argument("--normals", choices=("vertex", "fragment"), default="vertex")
-    parser.add_argument("--curtains", choices=tuple(CURTAIN_MODES), default="normal")
+    parser.add_argument("--normals", choices=("vertex", "fragment"), default="vertex",
+                        help="normal mode: per vertex (finite differences, the original's) or per fragment")
+    parser.add_argument("--curtains", choices=tuple(CURTAIN_MODES), default="normal",
+                        help="tile skirts hiding cracks")
     parser.add_argument("--ssao", nargs="?", const="original", default=None, choices=set_names("ssao"),
                         help="screen-space ambient occlusion: original (as bare --ssao), fixed (its bugs "
                              "fixed) or horizon (horizon slices, half resolution: the measured best)")
@@ -91,7 +109,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flat", action="store_true", help="no Blinn-Phong (the UBO default)")
     parser.add_argument("--attribution", default=None, metavar="TEXT",
                         help="credit line for the elevation data (default: from the source)")
-    parser.add_argument("--out", default="terrain.png", metavar="PATH")
+    parser.add_argument("--out", default="terrain.png", metavar="PATH",
+                        help="the PNG to write; its folder must exist (or --mkdir)")
+    parser.add_argument("--mkdir", action="store_true", help="create --out's folder when it is missing")
     parser.add_argument("--watch", metavar="URL", default=None,
                         help="keep rendering: rewrite --out on every new shader revision from a "
                              "shaderkit server or a static bundle URL (Ctrl+C stops)")
@@ -123,7 +143,9 @@ def settings_from_args(args) -> RenderSettings:
 
 def request_from_args(args, size: tuple[int, int]) -> SceneRequest:
     return SceneRequest(dem=args.dem, tiles=args.tiles, ortho=args.ortho, cache_dir=args.cache_dir,
-                        preset=args.preset, size=size, date=args.date, tz=args.tz, url=args.url)
+                        preset=args.preset, size=size, date=args.date, tz=args.tz, url=args.url,
+                        sun_algorithm=getattr(args, "sun_algorithm", DEFAULT_SUN_ALGORITHM),
+                        fixed_light=getattr(args, "fixed_light", False))
 
 
 def run_render(args) -> int:
@@ -132,8 +154,10 @@ def run_render(args) -> int:
     if args.url and args.overlay == "none":
         overlays = None  # the URL's config chooses it
     settings = settings_from_args(args)
+    check_output(args.out, mkdir=args.mkdir)  # before any data is opened
     render_png(settings, request_from_args(args, size), args.out, overlays=overlays,
-               attribution=args.attribution, watch=args.watch, watch_limit=args.watch_limit)
+               attribution=args.attribution, watch=args.watch, watch_limit=args.watch_limit,
+               mkdir=args.mkdir)
     return 0
 
 
@@ -144,8 +168,12 @@ def run_profile(args) -> int:
     if args.overlay == "all":
         raise UsageError("profile renders one overlay: give --overlay NAME")
     request = request_from_args(args, parse_size(args.size))
+    check_output(args.out, mkdir=args.mkdir)
     settings = settings_from_args(args).for_overlay(parse_overlay(args.overlay))
-    summary = profile_scene(settings, request, frames=args.frames, warmup=args.warmup)
+    from shaderkit.progress import Progress
+
+    with Progress(args.frames + args.warmup, "profile", "frame") as bar:
+        summary = profile_scene(settings, request, frames=args.frames, warmup=args.warmup, tick=bar.update)
     try:
         write_chart(summary, args.out)
     except OSError as err:

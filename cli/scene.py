@@ -14,15 +14,17 @@ from .common import run_command
 # --- sun ----------------------------------------------------------------------------------------
 
 def add_sun_arguments(parser: argparse.ArgumentParser) -> None:
-    from shaderkit.renderer.scene.sun import ALGORITHMS
+    from shaderkit.renderer.scene.sun import ALGORITHMS, DEFAULT_ALGORITHM
+
+    parser.formatter_class = argparse.ArgumentDefaultsHelpFormatter
 
     parser.add_argument("lat", type=float, help="latitude, degrees north")
     parser.add_argument("lon", type=float, help="longitude, degrees east")
     parser.add_argument("time", help="ISO 8601 time; with an offset (...Z, ...+01:00) or with --tz")
     parser.add_argument("--tz", default=None, help="zone of a TIME without offset: "
                         "IANA name (Europe/Vienna), UTC or +HH:MM")
-    parser.add_argument("--algorithm", choices=ALGORITHMS, default="suncalc",
-                        help="suncalc: the original's (default); spa: NREL SPA (~1e-5 deg)")
+    parser.add_argument("--algorithm", choices=ALGORITHMS, default=DEFAULT_ALGORITHM,
+                        help="spa: NREL SPA (~1e-5 deg); suncalc: the original's port (its test vector)")
     parser.add_argument("--altitude", type=float, default=0.0, help="observer metres (spa parallax)")
     parser.add_argument("--pressure", type=float, default=1013.25, help="hPa, for refraction")
     parser.add_argument("--temperature", type=float, default=12.0, help="deg C, for refraction")

@@ -8,8 +8,8 @@
                           '-- light_direction(az, zenith) -> shared_config.sun_light_dir
 
 Angles in degrees; azimuth clockwise from north; world x = east, y = north, z = up.
-``sun_position`` defaults to the original's algorithm (reproduce first); ``algorithm="spa"``
-is the measured improvement (see benchmarks/sun_bench.py).
+``sun_position`` defaults to SPA (``DEFAULT_ALGORITHM``: the accurate one, measured in
+benchmarks/sun_bench.py); ``algorithm="suncalc"`` reproduces the original's sun.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ import numpy as np
 from shaderkit.errors import UsageError
 
 ALGORITHMS = ("suncalc", "spa")
+DEFAULT_ALGORITHM = "spa"
 _OFFSET = re.compile(r"(?:UTC)?([+-])(\d{2}):?(\d{2})?\Z")
 _CHUNK = 16384  # instants per series evaluation: bounds the (terms x instants) temporaries
 
@@ -316,7 +317,7 @@ class SunPosition:
         return np.concatenate([v, np.zeros(v.shape[:-1] + (1,))], -1)
 
 
-def sun_position(when, lat, lon, *, tz=None, algorithm: str = "suncalc", altitude=0.0,
+def sun_position(when, lat, lon, *, tz=None, algorithm: str = DEFAULT_ALGORITHM, altitude=0.0,
                  pressure_hpa=1013.25, temperature_c=12.0, delta_t=None) -> SunPosition:
     """Sun angles for instants ``when`` (see ``utc_seconds``) at ``lat``/``lon`` (broadcast)."""
     if algorithm not in ALGORITHMS:

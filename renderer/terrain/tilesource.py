@@ -33,6 +33,21 @@ ORTHO_PATTERN = "{z}/{x}/{y}.jpeg"
 ORTHO_ATTRIBUTION = "Orthophoto: basemap.at (CC BY 4.0)"
 
 _NOT_FOUND = b""  # negative disk-cache entry: the server said 404
+METADATA_NAME = "metadata.json"  # written by the pyramid builder (pyramid.py)
+
+
+def read_metadata(root) -> dict | None:
+    """A tile folder's ``metadata.json`` (pyramid.py writes it), None where there is none."""
+    import json
+
+    path = Path(root) / METADATA_NAME
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as err:
+        raise UsageError(f"{path}: unreadable tile metadata ({err})") from None
+    return meta if isinstance(meta, dict) else None
 
 
 class TileSource(Protocol):
@@ -65,19 +80,31 @@ class FolderTileSource:
     """Tiles on disk: heights ``root/{z}/{x}/{y}.png`` and ortho ``root/{z}/{x}/{y}.jpeg`` by default.
 
     Either pattern may be None (heights-only or ortho-only folder).  A missing file is an empty
-    tile (or no ortho); a corrupt file is a TileFormatError.
+    tile (or no ortho); a corrupt file is a TileFormatError.  A folder written by the pyramid
+    builder (pyramid.py) has a ``metadata.json``: its bounds become ``coverage``, its max zoom
+    ``max_zoom`` (unless given), and ``height_range`` is each tile's own range (read once, cached),
+    so the folder selects the same tiles as the DEM it was made from.
     """
 
     def __init__(self, root, *, heights: str | None = HEIGHT_PATTERN, ortho: str | None = ORTHO_PATTERN,
-                 max_zoom: int = 18, coverage: Bounds | None = None):
+                 max_zoom: int | None = None, coverage: Bounds | None = None):
+        from .lru import LRUCache
+
         self.root = Path(root)
         if not self.root.is_dir():
             raise SourceReadError(f"{self.root}: tile folder not found")
         self.heights_pattern = heights
         self.ortho_pattern = ortho
+        self.metadata = read_metadata(self.root) if heights == HEIGHT_PATTERN else None
+        meta = self.metadata or {}
+        if max_zoom is None:
+            max_zoom = int(meta.get("maxzoom", 18))
         self.max_zoom = _check_zoom(max_zoom)
+        if coverage is None and "bounds_mercator" in meta:
+            coverage = Bounds(*(float(v) for v in meta["bounds_mercator"]))
         self.coverage = coverage
         self.name = f"folder {self.root}"
+        self._ranges: LRUCache = LRUCache(4096)
 
     def _read(self, pattern: str | None, tile: TileId) -> tuple[bytes, str] | None:
         if pattern is None:
@@ -98,7 +125,18 @@ class FolderTileSource:
                         read_ortho_image(*ortho) if ortho else None)
 
     def height_range(self, tile: TileId) -> tuple[float, float] | None:
-        return None
+        if self.metadata is None:
+            return None
+
+        def create():
+            height = self._read(self.heights_pattern, TileId(*tile))
+            if height is None:
+                return None
+            from .heights import decode_heights
+
+            h = decode_heights(read_height_png(*height))
+            return max(float(h.min()) - 1.0 / 16.0, 0.0), float(h.max()) + 1.0 / 16.0
+        return self._ranges.get_or_create(TileId(*tile), create)
 
     def close(self) -> None:
         pass
@@ -250,13 +288,46 @@ def write_tile_folder(source: TileSource, tiles: Iterable[TileId], root, *, heig
     return written
 
 
+def open_dem_source(path: str | os.PathLike, **kwargs) -> TileSource:
+    """A DEM file as a tile source: ``.npz`` (with a ``crs`` key) in memory, anything else through
+    rasterio (GeoTIFF, COG, any CRS; raster.py).  A folder or a height tile is a clear error."""
+    from .dem import read_npz
+    from .demtiles import DemTileSource
+    from .raster import RasterTileSource, check_dem_path
+
+    path = check_dem_path(path)
+    if path.suffix.lower() == ".npz":
+        return DemTileSource(read_npz(path), **kwargs)
+    return RasterTileSource(path, **kwargs)
+
+
+def check_tile_folder(root) -> Path:
+    """A folder that looks like a ``{z}/{x}/{y}.png`` tile tree, else one clear error."""
+    from .raster import describe_path
+
+    root = Path(root)
+    kind = describe_path(root)
+    if kind == "missing":
+        raise SourceReadError(f"{root}: tile folder not found")
+    if kind == "tile":
+        raise SourceReadError(f"{root}: is a single height tile; --tiles takes the root folder of its "
+                              "{z}/{x}/{y}.png tree")
+    if kind in ("raster", "npz"):
+        raise SourceReadError(f"{root}: is a file, not a tile folder (a DEM? use --dem FILE)")
+    zooms = [p for p in root.iterdir() if p.is_dir() and p.name.isdigit()] if root.is_dir() else []
+    if not zooms:
+        raise SourceReadError(f"{root}: not a tile tree (no {{z}}/{{x}}/{{y}}.png zoom folders in it)")
+    return root
+
+
 def open_source(spec: str | os.PathLike | None = None, *, cache_dir=None, timeout: float = 5.0,
                 ortho: str | os.PathLike | None = None) -> TileSource:
-    """A source from one string: None/"default" = the embedded DEM; ``.tif``/``.tiff``/``.npz`` = a DEM;
-    ``http(s)://...`` = a height URL pattern; ``"alpinemaps"`` = the original servers; else a folder.
+    """A source from one string: None/"default" = the embedded DEM; ``http(s)://...`` = a height URL
+    pattern; ``"alpinemaps"`` = the original servers; a folder = a tile folder; any other file = a
+    DEM (``.npz`` in memory, else through rasterio: GeoTIFF, COG, any CRS GDAL knows).
     ``ortho`` (a folder) adds ortho photos to a DEM or height-only source.
     """
-    from .dem import load_jacksboro, open_dem
+    from .dem import load_jacksboro
     from .demtiles import DemTileSource
 
     text = None if spec is None else os.fspath(spec)
@@ -266,8 +337,8 @@ def open_source(spec: str | os.PathLike | None = None, *, cache_dir=None, timeou
         source = HttpTileSource(cache_dir=cache_dir, timeout=timeout)
     elif text.startswith(("http://", "https://")):
         source = HttpTileSource(text, None, cache_dir=cache_dir, timeout=timeout)
-    elif Path(text).suffix.lower() in (".tif", ".tiff", ".npz"):
-        source = DemTileSource(open_dem(text))
+    elif Path(text).is_file() or Path(text).suffix.lower() in (".tif", ".tiff", ".npz"):
+        source = open_dem_source(text)
     else:
         source = FolderTileSource(text)
     if ortho is not None:

@@ -84,7 +84,7 @@ def _run(args, tmp_path):
 
 @pytest.mark.usefixtures("gl_context", "jacksboro")
 def test_render_command_writes_the_png_with_attribution(tmp_path):
-    proc = _run(["--size", "160x90", "--out", "out/terrain.png"], tmp_path)
+    proc = _run(["--size", "160x90", "--mkdir", "--out", "out/terrain.png"], tmp_path)  # out/ is new
     assert proc.returncode == 0, proc.stderr
     image = np.asarray(Image.open(tmp_path / "out" / "terrain.png"))
     assert image.shape == (90, 160, 3)

@@ -67,7 +67,7 @@ def _spa_vs_pvlib(pvlib_spa, t, lat, lon):
 # --- the original's port ------------------------------------------------------------------
 
 def test_suncalc_reproduces_the_original_test_vector():
-    pos = sun_position(datetime(2023, 11, 20, 8, tzinfo=timezone.utc), *GLOCKNER)
+    pos = sun_position(datetime(2023, 11, 20, 8, tzinfo=timezone.utc), *GLOCKNER, algorithm="suncalc")
     assert pos.algorithm == "suncalc"
     assert abs(pos.azimuth - 138.0903) < 1e-3 and abs(pos.zenith - 77.3945) < 1e-3
 
@@ -269,7 +269,7 @@ def test_sun_light_dir_fills_shared_config():
 
 def test_cli_json_and_text(capsys):
     assert sun_main(["47.07386676653372", "12.694470292406267", "2023-11-20T09:00",
-                         "--tz", "Europe/Vienna", "--json"]) == 0
+                         "--tz", "Europe/Vienna", "--algorithm", "suncalc", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert res["utc"] == "2023-11-20T08:00:00Z" and res["algorithm"] == "suncalc"
     assert abs(res["azimuth_deg"] - 138.0903) < 1e-3 and abs(res["zenith_deg"] - 77.3945) < 1e-3
