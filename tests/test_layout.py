@@ -15,7 +15,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PARTS = {"shaderkit.cli": ROOT / "cli", "shaderkit.server": ROOT / "server",
          "shaderkit.renderer": ROOT / "renderer", "shaderkit": ROOT / "shaderkit"}
-RENDERER_LAYERS = ["errors", "terrain", "scene", "gpu", "reload", "contact_sheet", "render"]
+RENDERER_LAYERS = ["errors", "terrain", "scene", "gpu", "reload", "contact_sheet", "render", "viewer"]
 
 
 def _modules():
