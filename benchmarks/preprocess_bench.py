@@ -50,7 +50,13 @@ def _measure(main: str, repeats: int) -> dict:
     unit = warm_pp.preprocess(main, defines=DEFINES)
     res["output_lines"] = len(unit.lines)
     res["ms"]["ours_cold"] = _median_ms(lambda: Preprocessor().preprocess(main, defines=DEFINES), repeats)
-    res["ms"]["ours_warm"] = _median_ms(lambda: warm_pp.preprocess(main, defines=DEFINES), repeats)
+
+    def warm_walk():   # the walk of an unchanged tree (scans cached, include walks replayed)
+        warm_pp.last_units.clear()
+        return warm_pp.preprocess(main, defines=DEFINES)
+    res["ms"]["ours_warm"] = _median_ms(warm_walk, repeats)
+    res["ms"]["ours_unchanged"] = _median_ms(lambda: warm_pp.preprocess(main, defines=DEFINES), repeats)
+    res["ms"]["ours_after_leaf_edit"], res["leaf_edit"] = _after_leaf_edit(warm_pp, main, repeats)
 
     glslang_path()
     cmd_defines = [f"-D{k}={v}" for k, v in DEFINES.items()]
@@ -106,8 +112,36 @@ def _measure(main: str, repeats: int) -> dict:
     # the issue's ratios assumed glslang -E ~75 ms and pcpp ~140 ms against a 2 ms warm run
     res["targets"] = {"warm_ms<=2": ours <= 2.0, "cold_ms<=10": cold <= 10.0,
                       "glslang>=30x_warm": res["ms"]["glslang_E_process"] / ours >= 30,
+                      "glslang>=30x_after_leaf_edit":
+                          res["ms"]["glslang_E_process"] / res["ms"]["ours_after_leaf_edit"] >= 30,
                       "pcpp>=50x_warm": bool(res["ms"]["pcpp"]) and res["ms"]["pcpp"] / ours >= 50}
     return res
+
+
+def _after_leaf_edit(pp, main: str, repeats: int) -> tuple[float, dict]:
+    """A code-only edit of lib00.glsl (which most files include) before each call: the path a
+    save takes.  Only the preprocess call is timed (it re-reads and scans the edited file)."""
+    folder = os.path.dirname(main)
+    leaf = os.path.join(folder, "lib00.glsl")
+    includers = sum('#include "lib00.glsl"' in open(os.path.join(folder, f)).read() for f in os.listdir(folder))
+    original = open(leaf).read()
+    times, spliced = [], 0
+    try:
+        for k in range(repeats):
+            with open(leaf, "w") as fh:
+                fh.write(original.replace("const float k0_scale = ", f"const float k0_scale = 0.{k:04d} + "))
+            os.utime(leaf, ns=(k + 1, 10**18 + k))   # a new stat even within one clock tick
+            before = dict(pp.last_units)
+            t0 = time.perf_counter()
+            unit = pp.preprocess(main, defines=DEFINES)
+            times.append(time.perf_counter() - t0)
+            spliced += unit is not next(iter(before.values()))[0]
+            assert f"0.{k:04d} + " in unit.text
+    finally:
+        with open(leaf, "w") as fh:
+            fh.write(original)
+    return statistics.median(times) * 1000.0, {"file": "lib00.glsl", "direct_includers": includers,
+                                               "calls": repeats}
 
 
 def render_table(res: dict) -> str:
@@ -120,6 +154,7 @@ def render_table(res: dict) -> str:
             rows.append(f"{key:<22}{'n/a':>10}")
             continue
         tok = {"ours_cold": same.get("ours"), "ours_warm": same.get("ours"),
+               "ours_unchanged": same.get("ours"), "ours_after_leaf_edit": "= fresh walk (test_splice.py)",
                "pcpp": same.get("pcpp")}.get(key, "oracle" if key.startswith("glslang") else "-")
         rows.append(f"{key:<22}{ms:>10.2f}{res['ratios_vs_ours_warm'][key]:>13.1f}"
                     f"{res['ratios_vs_ours_cold'][key]:>13.1f}  {tok}")

@@ -25,7 +25,7 @@ import re
 from dataclasses import dataclass
 
 from .conditionals import ConditionalsMixin
-from .errors import LimitExceededError, PreprocessError, Site, UsageError
+from .errors import LimitExceededError, PreprocessError, ShaderkitError, Site, UsageError
 from .expr import UNKNOWN, Macro, MacroTable, parse_define, tokenize
 from .includes import IncludesMixin
 from .origin import OriginMap
@@ -78,8 +78,12 @@ def parse_define_args(items) -> dict[str, str]:
     return out
 
 
+MAX_REMEMBERED_CALLS = 4096
+
+
 class Preprocessor:
-    """Reusable: keeps the scan cache, so a second run on unchanged files is warm."""
+    """Reusable: keeps the scan cache, so a second run on unchanged files is warm, and each
+    call's last Unit, so a run after a code-only edit splices the new lines in (splice.py)."""
 
     def __init__(self, include_dirs=(), *, limits: Limits | None = None,
                  cache: SourceCache | None = None):
@@ -89,6 +93,7 @@ class Preprocessor:
         self.cache = cache or SourceCache(max_file_bytes=self.limits.max_file_bytes)
         self.expansions: dict = {}   # see memo.py: include walks to replay
         self.walks_seen: dict = {}
+        self.last_units: dict = {}   # call -> (its last Unit, the scans it read): the edit path
         self.include_dirs = tuple(self.cache.loader.canonical(os.path.abspath(d)) for d in include_dirs)
 
     def preprocess(self, path: str, *, defines: dict | None = None, target: str | None = None,
@@ -97,7 +102,35 @@ class Preprocessor:
         the flattened text does not use (the caller checks; the variant tree does)."""
         # No gc.disable() here: it is process-wide (the server's other threads) and measured
         # to buy nothing (benchmarks/RESULTS.md).
-        return _Walk(self, path, defines or {}, target, unknown, decided or {}).run()
+        call = (path, tuple((defines or {}).items()), target, tuple(unknown), tuple((decided or {}).items()))
+        last = self.last_units.pop(call, None)
+        hit = self._up_to_date(*last) if last is not None else None
+        if hit is None:
+            unit = _Walk(self, path, defines or {}, target, unknown, decided or {}).run()
+            hit = unit, {p: self.cache.get(p) for p in unit.files}
+        if len(self.last_units) >= MAX_REMEMBERED_CALLS:
+            self.last_units.pop(next(iter(self.last_units)))
+        self.last_units[call] = hit
+        return hit[0]
+
+    def _up_to_date(self, unit: Unit, scans: dict) -> tuple[Unit, dict] | None:
+        """``unit`` again when nothing it read changed, spliced when only code lines did (the
+        same directives: ``splice.same_structure``), with the scans it read; else None."""
+        from .splice import same_structure, splice_unit
+
+        stat = self.cache.loader.stat_key
+        if any(stat(p) is not None for p in unit.probes):
+            return None   # an include would now resolve elsewhere
+        now = {}
+        for p, old in scans.items():
+            try:
+                new = now[p] = self.cache.get(p)
+            except ShaderkitError:
+                return None   # vanished or unreadable: the walk reports it properly
+            if new is not old:
+                if not same_structure(old, new) or (unit := splice_unit(unit, p, old, new)) is None:
+                    return None
+        return unit, now
 
 
 def preprocess(path, *, include_dirs=(), defines=None, target=None, unknown=(),

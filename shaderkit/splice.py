@@ -48,11 +48,20 @@ def splice_unit(unit: Unit, path: str, old: FileScan, new: FileScan) -> Unit | N
     first_line = [it.start if it.__class__ is CodeSpan else it.line for it in old.items]
     out_lines = unit.lines
     lines: list[str] = []
-    fresh = OriginMap(omap.instances)
+    runs: list[Run] = []
+
+    def add_source(instance: int, src_start: int, count: int) -> None:   # as OriginMap.add_source
+        last = runs[-1] if runs else None
+        if (last is not None and last.instance == instance and last.injected is None
+                and last.column_offset == 0 and last.src_start + last.count == src_start):
+            runs[-1] = Run(last.out_start, last.count + count, instance, last.src_start)
+        else:
+            runs.append(Run(len(lines) - count + 1, count, instance, src_start))
+
     for run in omap.runs:
         done = out_lines[run.out_start - 1:run.out_start - 1 + run.count]
         if run.instance not in mine:
-            fresh._append(Run(fresh.line_count + 1, *run[1:]))
+            runs.append(run if run.out_start == len(lines) + 1 else run._replace(out_start=len(lines) + 1))
             lines += done
             continue
         k = _item_at(first_line, run.src_start - 1)
@@ -60,8 +69,7 @@ def splice_unit(unit: Unit, path: str, old: FileScan, new: FileScan) -> Unit | N
             moved = _moved_line(old, new, k, run.src_start - 1)
             if moved is None:
                 return None
-            fresh._append(Run(fresh.line_count + 1, run.count, run.instance, moved + 1,
-                              run.column_offset, run.injected))
+            runs.append(Run(len(lines) + 1, run.count, run.instance, moved + 1, run.column_offset, run.injected))
             lines += done
             continue
         pos, end, at = run.src_start - 1, run.src_start - 1 + run.count, 0
@@ -80,9 +88,12 @@ def splice_unit(unit: Unit, path: str, old: FileScan, new: FileScan) -> Unit | N
                 chunk = new.lines[b.line:b.line + b.nlines] if same else done[at:at + a.nlines]
                 start, pos = b.line, a.line + a.nlines
             at += (a.end - a.start) if a.__class__ is CodeSpan else a.nlines
-            lines += chunk
-            fresh.add_source(run.instance, start + 1, len(chunk))
+            if chunk:
+                lines += chunk
+                add_source(run.instance, start + 1, len(chunk))
             k += 1
+    fresh = OriginMap(omap.instances)
+    fresh.runs, fresh._starts, fresh.line_count = runs, [r.out_start for r in runs], len(lines)
     files = dict(unit.files)
     files[path] = new.digest
     sources = dict(unit.sources)

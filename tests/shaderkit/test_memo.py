@@ -69,7 +69,8 @@ def test_the_memo_replays(tmp_path):
     pp = Preprocessor()
     first = pp.preprocess(str(tmp_path / "main.frag"), defines={"X": "1"})
     assert not pp.expansions  # a one-off walk records nothing
-    pp.preprocess(str(tmp_path / "main.frag"), defines={"X": "1"})
+    assert pp.preprocess(str(tmp_path / "main.frag"), defines={"X": "1"}) is first  # nothing changed
+    pp.preprocess(str(tmp_path / "main.frag"), defines={"X": "3"})
     assert pp.expansions  # the second walk of the file recorded it
     second = pp.preprocess(str(tmp_path / "main.frag"), defines={"X": "2"})
     assert second.text == first.text.replace("X 1", "X 2")

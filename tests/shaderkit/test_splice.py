@@ -104,3 +104,22 @@ def test_identity_from_run_pieces_equals_the_whole_text_passes(tmp_path):
             applied += 1
             assert (_copy.canonical_text, _copy.used_identifiers) == _whole(unit)
     assert applied >= len(units) * 0.9
+
+
+@settings(max_examples=30, deadline=None)
+@given(before=st.lists(st.sampled_from(LEAF_CODE), min_size=1, max_size=4),
+       edits=st.lists(st.lists(st.sampled_from(LEAF_CODE), min_size=1, max_size=4), min_size=1, max_size=3),
+       guard=st.booleans())
+def test_the_preprocessors_edit_path_equals_a_fresh_walk(tmp_path_factory, before, edits, guard):
+    """Preprocessor.preprocess after edits (code-only or not): always what a fresh walk gives."""
+    root = tmp_path_factory.mktemp("p")
+    (root / "top.frag").write_text(TOP)
+    (root / "leaf.glsl").write_text(leaf(before, guard))
+    pp = Preprocessor([str(root)])
+    pp.preprocess(str(root / "top.frag"), defines={"FOG": "1"}, target="gl330", unknown=["MODE"])
+    for k, after in enumerate(edits):
+        text = leaf(after, guard) if k % 2 == 0 else leaf(after, guard).replace("#if LEAF_MACRO", "#if !LEAF_MACRO")
+        (root / "leaf.glsl").write_text(text)
+        os.utime(root / "leaf.glsl", ns=(k + 10**18, k + 10**18))   # a new stat even within a tick
+        got = pp.preprocess(str(root / "top.frag"), defines={"FOG": "1"}, target="gl330", unknown=["MODE"])
+        _same(got, _fresh(root, {"FOG": "1"}))
