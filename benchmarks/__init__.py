@@ -26,6 +26,8 @@ BENCHMARKS = {
     "tiles": "benchmarks.tiles_bench",
     "server": "benchmarks.server_bench",
     "viewer": "benchmarks.viewer_bench",
+    "pipeline": "benchmarks.pipeline_bench",
+    "lsp": "benchmarks.lsp_bench",
 }
 
 

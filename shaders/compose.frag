@@ -8,6 +8,9 @@
 // is mixed with the sky buffer by the 300-600 km fade: sky pixels (w < 0) take the sky.
 // After that: the overlay when OVERLAY_POSTSHADING 1 (on every pixel, sky included, as in the
 // original), the shadow map thumbnails (overlay_shadowmaps_enabled), the height lines.
+// FORWARD_SHADING 1 (the forward pipeline; only with SSAO, shadows, height lines, compose overlays
+// and the compact G-buffer off): compose is the background pass and writes the sky buffer only;
+// the tile stage shades (terrain_shading.glsl, the same code as here) and draws over it.
 // Overlays: 100 decoded normal * 0.5 + 0.5, 101 steepness colours, 102 the SSAO value (1 without
 // SSAO), 103 hash of the cascade index (0xFFFFFFFF without a cascade); alpha * overlay_strength.
 // shadow_readout != 0 (debug, RenderSettings.shadow_readout): the output is (shadow term, shadow
@@ -34,8 +37,11 @@
 //   HEIGHT_LINES         int  default 0  0 off, 1 the original's, 2 true metres (height_lines.glsl)
 //   OCTAHEDRAL_ENCODER   int  default 0  must match the geometry pass (encoder.glsl)
 //   ATMOSPHERE_TERRAIN_STEPS  int  default 10  even (atmosphere.glsl)
+//   FORWARD_SHADING      int  default 0  1: sky background only (see above); read only where its
+//                                        constraint holds (programs.toml)
 // Includes: precision.glsl, overlay_modes.glsl, ubo/shared_config.glsl, ubo/camera_config.glsl,
-//           encoder.glsl, atmosphere.glsl, lighting.glsl, gbuffer_position.glsl; csm.glsl
+//           encoder.glsl, terrain_shading.glsl (atmosphere.glsl, lighting.glsl),
+//           gbuffer_position.glsl; csm.glsl
 //           (CSM_ENABLED), heightfield_shadow.glsl (SHADOW_RAYMARCH),
 //           overlay_steepness.glsl (101), hashing.glsl (103), height_lines.glsl (HEIGHT_LINES)
 // Drawn with screen_pass.vert.
@@ -45,8 +51,7 @@
 #include "ubo/shared_config.glsl"
 #include "ubo/camera_config.glsl"
 #include "encoder.glsl"
-#include "atmosphere.glsl"
-#include "lighting.glsl"
+#include "terrain_shading.glsl"
 #include "gbuffer_position.glsl"
 
 #ifndef SSAO_ENABLED
@@ -82,6 +87,19 @@
 #endif
 #if HEIGHT_LINES != 0
 #include "height_lines.glsl"
+#endif
+#ifndef FORWARD_SHADING
+#define FORWARD_SHADING 0
+#endif
+#if FORWARD_SHADING != 0 && FORWARD_SHADING != 1
+#error FORWARD_SHADING must be 0 (deferred) or 1 (forward)
+#endif
+// the axis's constraint, tested here too: where it fails the axis must change nothing
+#if FORWARD_SHADING == 1 && SSAO_ENABLED == 0 && CSM_ENABLED == 0 && SHADOW_RAYMARCH == 0 && \
+    POSITION_FROM_DEPTH == 0 && HEIGHT_LINES == 0 && OVERLAY_MODE < 100
+#define COMPOSE_SKY_ONLY 1
+#else
+#define COMPOSE_SKY_ONLY 0
 #endif
 
 uniform lowp sampler2D texin_albedo;
@@ -125,6 +143,9 @@ lowp vec4 compose_overlay(highp vec3 normal, highp float dist, highp float ao, i
 #endif
 
 void main() {
+#if COMPOSE_SKY_ONLY == 1
+    out_color = vec4(texture(texin_atmosphere, texcoords).rgb, 1.0);  // forward: the tiles follow
+#else
     lowp vec3 albedo = texture(texin_albedo, texcoords).rgb;
     highp vec4 pos_dist = gbuffer_position(texcoords);
     highp vec3 pos_cws = pos_dist.xyz;
@@ -152,11 +173,7 @@ void main() {
         albedo = mix(albedo, overlay.rgb, overlay.a);
 #endif
 #endif
-        shaded = albedo;
-        if (conf.phong_enabled != 0u) shaded = blinn_phong(albedo, pos_cws, normal, ao, shadow_term);
-        shaded = calculate_atmospheric_light(camera.position.xyz / 1000.0, pos_cws / dist, dist / 1000.0,
-                                             shaded, ATMOSPHERE_TERRAIN_STEPS);
-        shaded = max(vec3(0.0), shaded);
+        shaded = shade_terrain(albedo, pos_cws, normal, dist, ao, shadow_term);
     }
     highp vec3 colour = mix(texture(texin_atmosphere, texcoords).rgb, shaded, terrain_alpha);
 
@@ -176,4 +193,5 @@ void main() {
 #endif
     out_color = vec4(colour, 1.0);
     if (shadow_readout != 0) out_color = dist > 0.0 ? vec4(shadow_term, shadow_term, 1.0, 1.0) : vec4(0.0);
+#endif
 }

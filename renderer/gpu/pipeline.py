@@ -12,6 +12,12 @@ they hold no visible tile (``stats.cascades_drawn``), the 100 km fix, or shadows
 from a heightmap of the tiles (renderer/shadowing.py); the compact G-buffer
 (renderer/compact_gbuffer.py: reverse-Z D32F depth instead of the RGBA32F positions).
 
+Forward shading (``RenderSettings.forward``, axis FORWARD_SHADING, the report's comparison):
+atmosphere into 1 x H -> compose's sky-only variant into the output -> the tiles front to back,
+shaded in the tile stage (terrain_shading.glsl, compose's code) straight into the output with
+the G-buffer's depth texture; no G-buffer colour targets, SSAO or shadows (the axis's constraint
+keeps the deferred frame where those are on).  Stages: atmosphere, background, geometry.
+
 Only the programs and targets a frame's settings need are made (SSAO and shadows on demand).
 Timing: GPU timer queries mean nothing on llvmpipe, so with ``profile=True`` every stage ends
 in ``ctx.finish()`` and is timed on the CPU.  Driver work is kept apart: compile + link (in
@@ -106,8 +112,13 @@ class Pipeline:
         self._warm_s = 0.0
         self.last_frame: Frame | None = None
         self.overrides: dict = {}  # program name -> handle used instead (benchmarks: uber shaders)
+        self._forward_fbo = None   # (output target, G-buffer, framebuffer) of the forward frame
 
     # -- programs ------------------------------------------------------------------------------
+    def is_forward(self, settings: RenderSettings) -> bool:
+        """Whether this frame draws the forward path (FORWARD_SHADING 1 after the constraints)."""
+        return self.cache.manifest.scenes.normalize(settings.axis_values()).get("FORWARD_SHADING", 0) == 1
+
     def programs_for(self, settings: RenderSettings) -> dict:
         """Handles for the programs this frame runs (compiled on first use only)."""
         # an axis whose constraint fails is at its default: the same program, one cache entry
@@ -216,10 +227,7 @@ class Pipeline:
 
     # -- the frame -----------------------------------------------------------------------------
     def render(self, camera: Camera, settings: RenderSettings | None = None) -> Frame:
-        import moderngl
-
         settings = settings or RenderSettings()
-        ctx = self.ctx
         stats = self._stats = FrameStats()
         before = self.cache.stats.as_json()
         self._warm_s = 0.0
@@ -268,6 +276,8 @@ class Pipeline:
                 shadow_textures = {UNIT["texin_heightmap"]: self.heightmap.update(
                     tiles, camera.position, settings.heightmap_size)}
                 shadow_uniforms = self.heightmap.uniforms()
+        if self.is_forward(settings):
+            return self._finish_forward(handles, tiles, camera, settings, kinds, start, before)
         with self._stage("geometry"):
             self._geometry(handles["tile"], tiles, camera)
         g = t.gbuffer
@@ -286,8 +296,14 @@ class Pipeline:
             samplers.update(settings.height_line_uniforms())
             samplers["shadow_readout"] = int(settings.shadow_readout)  # compose's shadow-term debug output
             self._screen(handles["compose"], t.output.fbo, textures, **samplers, **shadow_uniforms)
+        return self._finish(kinds, start, before, camera, settings, tiles)
+
+    def _finish(self, kinds, start, before, camera, settings, tiles) -> Frame:
+        import moderngl
+
+        ctx, stats = self.ctx, self._stats
         with self._stage("readback"):
-            image = t.output.read_rgb()
+            image = self.targets.output.read_rgb()
         stats.total_ms = (time.perf_counter() - start) * 1e3
         after = self.cache.stats.as_json()
         stats.driver_link_ms = (after["link_seconds"] - before["link_seconds"]) * 1e3
@@ -297,6 +313,41 @@ class Pipeline:
         frame = Frame(image, stats, camera, settings, tuple(d.tile for d in tiles), kinds)
         self.last_frame = frame
         return frame
+
+    def forward_framebuffer(self):
+        """The output colour target with the G-buffer's D32F depth (the forward frame draws here)."""
+        t = self.targets
+        cached = self._forward_fbo
+        if cached is None or cached[0] is not t.output or cached[1] is not t.gbuffer:
+            if cached is not None:
+                cached[2].release()
+            self._forward_fbo = (t.output, t.gbuffer,
+                                 self.ctx.framebuffer([t.output.texture], t.gbuffer["depth"]))
+        return self._forward_fbo[2]
+
+    def _finish_forward(self, handles, tiles, camera, settings, kinds, start, before) -> Frame:
+        """The forward frame after the sky buffer: background, then shaded tiles, read back."""
+        import moderngl
+
+        t = self.targets
+        fbo = self.forward_framebuffer()
+        sky_unit = UNIT["texin_atmosphere"]
+        tile = handles["tile"]
+        with self._stage("background"):
+            t.sky.texture.use(sky_unit)
+            tile.set(texin_atmosphere=sky_unit)
+            self.ctx.enable(moderngl.DEPTH_TEST)
+            self.ctx.depth_func = "<"
+            if tiles:  # the 1-pixel warm-up draw (driver work), cleared with the rest below
+                self._warm(tile, fbo, lambda: self.drawer.draw(tile, tiles, camera.position, limit=1))
+            fbo.use()
+            fbo.clear(0.0, 0.0, 0.0, 1.0, depth=1.0)
+            self._screen(handles["compose"], fbo, {sky_unit: t.sky.texture}, texin_atmosphere=sky_unit)
+        with self._stage("geometry"):  # front to back, shaded as drawn
+            self.ctx.enable(moderngl.DEPTH_TEST)
+            fbo.use()
+            self.drawer.draw(tile, tiles, camera.position)
+        return self._finish(kinds, start, before, camera, settings, tiles)
 
     def _geometry(self, handle, tiles, camera) -> None:
         import moderngl
@@ -339,11 +390,17 @@ class Pipeline:
             raise UsageError("nothing rendered yet: render a frame before picking")
         from shaderkit.renderer.scene.picking import FLOAT32_BITS, ORIGINAL_LOG
 
+        if frame.settings.forward and self.is_forward(frame.settings):
+            from shaderkit.renderer.errors import UsageError
+            raise UsageError("picking reads the G-buffer: render a deferred frame (forward off) to pick")
         code = self.targets.gbuffer.read_distance_code(x, y)
         codec = FLOAT32_BITS if frame.settings.distance_encoding == 1 else ORIGINAL_LOG
         return pick(frame.camera, frame.camera.pixel_to_ndc(x + 0.5, y + 0.5), code, codec)
 
     def release(self) -> None:
+        if self._forward_fbo is not None:
+            self._forward_fbo[2].release()
+            self._forward_fbo = None
         self.targets.release()
         self.textures.release()
         self.drawer.release()

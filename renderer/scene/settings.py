@@ -42,7 +42,7 @@ AXIS_FIELDS = {
     "CSM_FAR_FIX": ("csm_far_fix",) + _FLAG, "CSM_HORIZON_FIX": ("csm_horizon_fix",) + _FLAG,
     "CSM_BIAS_FIX": ("csm_bias_fix",) + _FLAG, "SHADOW_RAYMARCH": ("raymarch_shadows",) + _FLAG,
     "SHADOW_RAY_STEPS": ("shadow_ray_steps", int, int), "POSITION_FROM_DEPTH": ("compact_gbuffer",) + _FLAG,
-    "HEIGHT_LINES": ("height_lines", int, int),
+    "HEIGHT_LINES": ("height_lines", int, int), "FORWARD_SHADING": ("forward",) + _FLAG,
 }
 _LABELS = {"overlay": "overlay mode", "ssao_kernel": "SSAO kernel", "ssao_half_res": "SSAO half resolution",
            "csm": "CSM", "shadow_ray_steps": "shadow ray steps"}
@@ -123,6 +123,7 @@ class RenderSettings:
     height_lines_interval: float = 100.0   # true metres between lines (2 only)
     height_lines_major_every: int = 5      # every n-th line is major, twice as wide (2 only)
     height_lines_width_px: float = 1.5     # line width in pixels (2 only)
+    forward: bool = False              # forward pipeline (FORWARD_SHADING); deferred where effects need it
     quality: float = 0.5               # permissible screen-space error 1 / quality px
     sort: str = "sw_corner"            # "off" draws in a seeded random order
     max_tiles: int = 4096
