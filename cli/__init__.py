@@ -176,7 +176,9 @@ def cmd_serve(args) -> int:
                             debounce_ms=args.debounce_ms, variants=_served_variants(args.variants),
                             allowed_origins=DEFAULT_ORIGINS + tuple(args.allow_origin),
                             allowed_hosts=tuple(args.allow_host),
-                            max_connections=args.max_connections))
+                            max_connections=args.max_connections,
+                            dem=args.dem, tiles=args.tiles, ortho=args.ortho,
+                            tile_cache_dir=args.tile_cache))
 
 
 # command -> (module in cli/, its main, help); imported on use, so the others start without numpy
@@ -190,6 +192,8 @@ DELEGATED = {
     "tiles": ("tiles", "main", "write a DEM's {z}/{x}/{y}.png height-tile pyramid (parallel, resumable)"),
     "view": ("view", "main", "the desktop viewer: a window running render's pipeline (orbit, presets, "
                              "hot reload, panel)"),
+    "lsp": ("lsp", "main", "GLSL language server (stdio or --tcp PORT): mapped diagnostics from the real "
+                           "compilers, include and macro navigation"),
 }
 
 
@@ -267,6 +271,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-connections", type=int, default=1024, metavar="N",
                    help="open connections at most; beyond, 503 (default 1024, and below the "
                         "descriptor limit)")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--dem", default=None, metavar="FILE",
+                        help="also serve GET /tiles/{z}/{x}/{y}.png (TMS), made from this DEM on demand "
+                             "(GeoTIFF, COG, .npz)")
+    source.add_argument("--tiles", default=None, metavar="DIR",
+                        help="also serve the {z}/{x}/{y}.png height tiles of this folder as they are "
+                             "(its {z}/{x}/{y}.jpeg files as GET /ortho/...)")
+    p.add_argument("--ortho", default=None, metavar="DIR",
+                   help="serve GET /ortho/{z}/{x}/{y}.jpeg from this folder's {z}/{x}/{y}.jpeg files")
+    p.add_argument("--tile-cache", default=None, metavar="DIR",
+                   help="with --dem: keep the tiles made on disk too (default: in memory only)")
     p.set_defaults(func=cmd_serve)
 
     # numpy-backed commands parse their own options (see main)

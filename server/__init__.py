@@ -67,6 +67,10 @@ def create_app(config: ServerConfig) -> web.Application:
                                              config.max_client_report_bytes, config.max_report_bytes)
     app[keys.report_jobs] = {"n": 0, "executor": None}
     app[keys.templates] = templates()
+    if config.dem is not None or config.tiles is not None:
+        from .tiles import TileService
+        app[keys.tiles] = TileService(config)      # numpy and the renderer only from here
+        app.cleanup_ctx.append(app[keys.tiles].cleanup_ctx)
     setup_routes(app)
     app.on_response_prepare.append(add_headers)
     app.on_shutdown.append(_wake_waiters)

@@ -57,6 +57,14 @@ class ServerConfig:
     sse_ping_s: float = 15.0
     write_timeout_s: float = 10.0            # a client that reads slower than this is dropped
     settle_max_s: float = 2.0                # give up waiting for a quiet tree after this
+    # terrain tiles (tiles.py): GET /tiles/{z}/{x}/{y}.png from a DEM or a tile folder
+    dem: str | None = None                   # a DEM file: tiles made on demand
+    tiles: str | None = None                 # a {z}/{x}/{y}.png folder: served as files
+    ortho: str | None = None                 # a {z}/{x}/{y}.jpeg folder: GET /ortho/...
+    tile_cache_dir: str | None = None        # tiles made from the DEM are kept here too
+    tile_cache_bytes: int = 64 * 1024 * 1024     # tiles kept in memory (LRU)
+    max_tile_jobs: int = 2                   # tiles made or read at once (worker threads)
+    max_tile_queue: int = 64                 # tiles waiting for a worker; beyond: 503
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
@@ -82,6 +90,16 @@ class ServerConfig:
         for host in self.allowed_hosts:
             if not host or any(c in host for c in "/ \t"):
                 raise ServerConfigError(f"allowed host {host!r} is not a host name")
+        if self.dem is not None and self.tiles is not None:
+            raise ServerConfigError("--dem and --tiles are exclusive: tiles come from one source")
+        if self.ortho is not None and self.dem is None and self.tiles is None:
+            raise ServerConfigError("--ortho needs --dem FILE or --tiles DIR")
+        if self.tile_cache_dir is not None and self.dem is None:
+            raise ServerConfigError("--tile-cache needs --dem FILE (a tile folder is served as it is)")
+        if not 1 <= self.max_tile_jobs <= 64:
+            raise ServerConfigError("max_tile_jobs must be in 1..64")
+        if self.max_tile_queue < 0 or self.tile_cache_bytes < 0:
+            raise ServerConfigError("max_tile_queue and tile_cache_bytes must be >= 0")
         for origin in self.allowed_origins:
             if origin != "*" and "://" not in origin:
                 raise ServerConfigError(f"allowed origin {origin!r} is not '*' or scheme://host[:port]")

@@ -10,6 +10,7 @@ from .config import ServerConfig
 from .reload import Reloader
 from .reports import DiagnosticsBoard
 from .revisions import RevisionStore
+from .tiles import TileService
 
 config = web.AppKey("config", ServerConfig)
 store = web.AppKey("store", RevisionStore)
@@ -19,3 +20,5 @@ diagnostics = web.AppKey("diagnostics", DiagnosticsBoard)
 templates = web.AppKey("templates", jinja2.Environment)
 # {"n": reports being mapped, "executor": the one report thread} (POST /diagnostics)
 report_jobs = web.AppKey("report_jobs", dict)
+# terrain tiles (serve --dem / --tiles); absent when no tile source is configured
+tiles = web.AppKey("tiles", TileService)

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import asyncio
+import hashlib
 import json
+import logging
+import os
 import re
 import time
 
@@ -15,6 +18,7 @@ from .clients import GONE_CHECK_S, TooManyWaiters
 from .http import JSON, checked_rel_path, etag_matches, fail, json_response, not_modified
 from .reports import BadReport, map_for_revision, report_revision, stored_report
 from .revisions import Revision
+from .tiles import HEIGHTS, ORTHO, TileNotFound, TilesBusy, TileSourceFailed
 
 _HASH = re.compile(r"[0-9a-f]{64}")
 IMMUTABLE = "public, max-age=31536000, immutable"
@@ -23,12 +27,15 @@ TEXT = "text/plain"
 INLINE_BODY = 16 * 1024       # reports larger than this are mapped on the report thread
 MAX_PENDING_REPORTS = 8       # reports waiting for the report thread; beyond: 503
 STATUS_CLIENTS, STATUS_REPORTS = 16, 8     # what the status page lists (the rest: /diagnostics)
+log = logging.getLogger("shaderkit.server")
 
 
 def setup_routes(app: web.Application) -> None:
     r = app.router
     r.add_get("/", status_page, name="status")
     r.add_get("/live", live_page, name="live")               # before /{path}: WebGL2 client page
+    r.add_get("/view", view_page, name="view")               # before /{path}: the WebGL2 renderer
+    r.add_get("/view/{name}", view_script, name="view_script")
     r.add_get("/manifest.json", manifest, name="manifest")
     r.add_get("/blob/{digest}", blob, name="blob")
     r.add_get("/origin/{digest}", origin, name="origin")
@@ -38,6 +45,9 @@ def setup_routes(app: web.Application) -> None:
         r.add_route("HEAD", path, _get_only)
     r.add_get("/diagnostics", get_diagnostics, name="diagnostics")
     r.add_post("/diagnostics", post_diagnostics)
+    if keys.tiles in app:       # serve --dem / --tiles: before the flat file route
+        r.add_get("/tiles/{path:.*}", height_tile, name="height_tile")
+        r.add_get("/ortho/{path:.*}", ortho_tile, name="ortho_tile")
     r.add_get("/shaders/{path:.*}", source_file, name="shader_file")
     r.add_get("/{path:.+}", source_file, name="flat_file")   # the original's http://host:5500/x.frag
 
@@ -139,6 +149,35 @@ async def source_file(request: web.Request) -> web.StreamResponse:
     if etag_matches(request, etag):
         return not_modified(etag, **headers)
     return web.Response(body=data, content_type=TEXT, charset="utf-8", headers=headers)
+
+
+# -- terrain tiles (tiles.py) -------------------------------------------------------------------
+async def height_tile(request: web.Request) -> web.StreamResponse:
+    if request.match_info["path"] == "metadata.json":
+        return json_response(request.app[keys.tiles].describe(), headers={"Cache-Control": "no-store"})
+    return await _tile(request, HEIGHTS)
+
+
+async def ortho_tile(request: web.Request) -> web.StreamResponse:
+    return await _tile(request, ORTHO)
+
+
+async def _tile(request: web.Request, layer: str) -> web.StreamResponse:
+    """A tile's exact bytes, immutable, by its content hash; 404 for anything not a tile here."""
+    try:
+        tile = await request.app[keys.tiles].get(layer, request.match_info["path"])
+    except TileNotFound as err:
+        raise fail(404, str(err)) from None
+    except TilesBusy as err:
+        raise fail(503, str(err), **{"Retry-After": "1"}) from None
+    except TileSourceFailed as err:
+        log.warning("%s", err)
+        raise web.HTTPInternalServerError(text=json.dumps({"error": str(err), "status": 500}) + "\n",
+                                          content_type=JSON) from None
+    headers = {"ETag": tile.etag, "Cache-Control": IMMUTABLE}
+    if etag_matches(request, tile.etag):
+        return not_modified(tile.etag, **headers)
+    return web.Response(body=tile.body, content_type=tile.content_type, headers=headers)
 
 
 # -- waiting for revisions ----------------------------------------------------------------------
@@ -351,3 +390,43 @@ async def live_page(request: web.Request) -> web.StreamResponse:
         "Cache-Control": "no-store",
         "Content-Security-Policy": "default-src 'none'; style-src 'unsafe-inline'; "
                                    "script-src 'unsafe-inline'; connect-src 'self'"})
+
+
+# -- the WebGL2 renderer (/view) ----------------------------------------------------------------
+VIEW_STATIC = os.path.join(os.path.dirname(__file__), "static", "view")
+_VIEW_SCRIPT = re.compile(r"[a-z][a-z0-9_]*\.js")
+_VIEW_CSP = ("default-src 'none'; style-src 'unsafe-inline'; script-src 'self'; connect-src 'self'")
+_VIEW_FILES: dict[str, tuple[bytes, str]] = {}
+
+
+async def view_page(request: web.Request) -> web.StreamResponse:
+    """The renderer: ES modules from /view/*.js draw the served shaders over GET /tiles/."""
+    html = request.app[keys.templates].get_template("view.html.j2").render(epoch=request.app[keys.store].epoch)
+    return web.Response(text=html, content_type="text/html", headers={
+        "Cache-Control": "no-store", "Content-Security-Policy": _VIEW_CSP})
+
+
+def _read_view_script(name: str) -> tuple[bytes, str] | None:
+    """A few KiB, read once per server life (the package's files do not change under it)."""
+    try:
+        with open(os.path.join(VIEW_STATIC, name), "rb") as fh:
+            data = fh.read()
+    except FileNotFoundError:
+        return None
+    cached = _VIEW_FILES[name] = (data, f'"{hashlib.sha1(data).hexdigest()}"')
+    return cached
+
+
+async def view_script(request: web.Request) -> web.StreamResponse:
+    """A module of the package's static/view folder (fixed names only: never a path)."""
+    name = request.match_info["name"]
+    if not _VIEW_SCRIPT.fullmatch(name):
+        raise fail(404, f"no view script {name}")
+    cached = _VIEW_FILES.get(name) or _read_view_script(name)
+    if cached is None:
+        raise fail(404, f"no view script {name}")
+    data, etag = cached
+    headers = {"ETag": etag, "Cache-Control": REVALIDATE, "Content-Security-Policy": _VIEW_CSP}
+    if etag_matches(request, etag):
+        return not_modified(etag, **headers)
+    return web.Response(body=data, content_type="text/javascript", charset="utf-8", headers=headers)

@@ -1,0 +1,350 @@
+// render.js: the WebGL2 deferred frame (renderer/gpu/pipeline.py, deferred path, no SSAO/shadows):
+//
+//   UBOs at binding points 0/1/2 (shared_config, camera_config, shadow_config; std140 as in
+//   renderer/scene/ubo_blocks.py) -> atmosphere_bg into the 1 x H sky target -> the tiles into
+//   the G-buffer (RGBA8 albedo, RGBA32F position, RG16UI normal, R32UI distance code, depth)
+//   -> compose onto the canvas.
+//
+// Texture units as the desktop renderer: tile pass height_texture 0 (R16UI, NEAREST),
+// ortho_texture 1 (RGBA8 hypsometric tint, LINEAR); compose texin_albedo 0, texin_position 1,
+// texin_normal 2, texin_atmosphere 3 (G-buffer NEAREST, sky LINEAR).
+// WebGL2 differences: the albedo target is RGBA8 (RGB8 is not colour-renderable in ES 3.0) and
+// the RGBA32F target needs EXT_color_buffer_float (without it: an error, see server/README.md).
+
+import { columnMajor } from "./camera.js";
+import { TILE_SIZE, tileBounds } from "./tiles.js";
+
+export const UNIT = { texin_albedo: 0, texin_position: 1, texin_normal: 2, texin_atmosphere: 3 };
+const UNIT_HEIGHT = 0, UNIT_ORTHO = 1;
+const BLOCKS = { shared_config: 0, camera_config: 1, shadow_config: 2 };
+
+// -- std140 blocks (offsets: shaders/ubo/*.glsl) ----------------------------------------------
+export function sharedConfig(overrides = {}) {
+  const s = 1 / Math.sqrt(3);
+  const v = {
+    sun_light: [1, 1, 1, 0.25], sun_light_dir: [s, -s, -s, 0], amb_light: [1, 1, 1, 0.5],
+    material_color: [0.5, 0.5, 0.5, 0], material_light_response: [1.5, 3.0, 0.0, 32.0],
+    curtain_settings: [1, 0, 150, 0], overlay_strength: 0.5, ssao_falloff_to_value: 0.5,
+    // uints from offset 112; phong on as RenderSettings (the UBO default 0 shows no relief)
+    phong_enabled: 1, wireframe_mode: 0, normal_mode: 1, overlay_mode: 0, overlay_postshading_enabled: 0,
+    ssao_enabled: 0, ssao_kernel: 32, ssao_range_check: 1, ssao_blur_kernel_size: 1,
+    height_lines_enabled: 0, csm_enabled: 0, overlay_shadowmaps_enabled: 0, ...overrides,
+  };
+  const buf = new ArrayBuffer(160), f = new Float32Array(buf), u = new Uint32Array(buf);
+  ["sun_light", "sun_light_dir", "amb_light", "material_color", "material_light_response", "curtain_settings"]
+    .forEach((name, i) => f.set(v[name], i * 4));
+  f[24] = v.overlay_strength;
+  f[25] = v.ssao_falloff_to_value;
+  ["phong_enabled", "wireframe_mode", "normal_mode", "overlay_mode", "overlay_postshading_enabled",
+    "ssao_enabled", "ssao_kernel", "ssao_range_check", "ssao_blur_kernel_size", "height_lines_enabled",
+    "csm_enabled", "overlay_shadowmaps_enabled"].forEach((name, i) => { u[28 + i] = v[name]; });
+  return buf;
+}
+
+export function cameraConfig(values) {
+  const f = new Float32Array(104);     // 416 bytes
+  f.set(values.position, 0);
+  ["view", "proj", "view_proj", "inv_view_proj", "inv_view", "inv_proj"]
+    .forEach((name, i) => f.set(columnMajor(values[name]), 4 + i * 16));
+  f.set(values.viewport_size, 100);
+  return f;
+}
+
+export function shadowConfig() {
+  const f = new Float32Array(88);      // 352 bytes: identity matrices, the default planes
+  for (let m = 0; m < 4; m++) for (let i = 0; i < 4; i++) f[m * 16 + i * 5] = 1;
+  [1, 2000, 4000, 10000, 100000].forEach((p, i) => { f[64 + i * 4] = p; });
+  f.set([4096, 4096], 84);
+  return f;
+}
+
+// the original's index strip (passes_geometry.surface_quads_with_curtains): 8960 indices
+export function tileIndices(n = TILE_SIZE) {
+  const out = [];
+  for (let row = 0; row < n - 1; row++) {
+    for (let col = 0; col < n; col++) out.push(col + row * n, col + (row + 1) * n);
+    out.push((row + 1) * n + n - 1, (row + 1) * n);
+  }
+  out.length -= 2;
+  const border = [];
+  for (let row = n - 1; row > 0; row--) border.push([row, n - 1]);
+  for (let col = n - 1; col > 0; col--) border.push([0, col]);
+  for (let row = 0; row < n - 1; row++) border.push([row, 0]);
+  for (let col = 0; col < n - 1; col++) border.push([n - 1, col]);
+  let curtain = n * n;
+  for (const [row, col] of border) out.push(col + row * n, curtain++);
+  out.push((n - 1) * n + n - 1, n * n);
+  return new Uint16Array(out);
+}
+
+export class GLError extends Error {}
+
+export class Renderer {
+  constructor(canvas) {
+    const gl = canvas.getContext("webgl2", { antialias: false, depth: false, preserveDrawingBuffer: true });
+    if (!gl) throw new GLError("WebGL2 is not available in this browser");
+    if (!gl.getExtension("EXT_color_buffer_float")) {
+      throw new GLError("this browser's WebGL2 lacks EXT_color_buffer_float: the G-buffer's RGBA32F " +
+                        "position target cannot be rendered, so the deferred frame cannot be drawn");
+    }
+    this.gl = gl;
+    this.canvas = canvas;
+    this.programs = {};
+    this.tiles = new Map();        // key -> { heights, ortho }
+    this.ubos = {};
+    for (const [name, binding] of Object.entries(BLOCKS)) {
+      const buffer = gl.createBuffer();
+      gl.bindBuffer(gl.UNIFORM_BUFFER, buffer);
+      gl.bufferData(gl.UNIFORM_BUFFER, { shared_config: 160, camera_config: 416, shadow_config: 352 }[name],
+                    gl.DYNAMIC_DRAW);
+      gl.bindBufferBase(gl.UNIFORM_BUFFER, binding, buffer);
+      this.ubos[name] = buffer;
+    }
+    this.upload("shared_config", sharedConfig());
+    this.upload("shadow_config", shadowConfig());
+    this.vao = gl.createVertexArray();          // no attributes: gl_VertexID builds everything
+    gl.bindVertexArray(this.vao);
+    this.indices = tileIndices();
+    this.indexBuffer = gl.createBuffer();
+    gl.bindBuffer(gl.ELEMENT_ARRAY_BUFFER, this.indexBuffer);
+    gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, this.indices, gl.STATIC_DRAW);
+    gl.bindVertexArray(null);
+    this.screenVao = gl.createVertexArray();
+    this.size = null;
+    this.decodeFbo = gl.createFramebuffer();
+  }
+
+  upload(name, data) {
+    const gl = this.gl;
+    gl.bindBuffer(gl.UNIFORM_BUFFER, this.ubos[name]);
+    gl.bufferSubData(gl.UNIFORM_BUFFER, 0, data);
+  }
+
+  // -- programs ---------------------------------------------------------------------------------
+  // sources: {vertex, fragment}; returns {ok, logs: {stage: text}, link}; keeps the last good one
+  setProgram(name, sources) {
+    const gl = this.gl, logs = {}, shaders = [];
+    let ok = true;
+    for (const [stage, type] of [["vertex", gl.VERTEX_SHADER], ["fragment", gl.FRAGMENT_SHADER]]) {
+      const shader = gl.createShader(type);
+      gl.shaderSource(shader, sources[stage]);
+      gl.compileShader(shader);
+      if (!gl.getShaderParameter(shader, gl.COMPILE_STATUS)) ok = false;
+      const log = gl.getShaderInfoLog(shader) || "";
+      if (log.trim()) logs[stage] = log;
+      shaders.push(shader);
+    }
+    let link = "";
+    let program = null;
+    if (ok) {
+      program = gl.createProgram();
+      shaders.forEach((s) => gl.attachShader(program, s));
+      gl.linkProgram(program);
+      if (!gl.getProgramParameter(program, gl.LINK_STATUS)) {
+        ok = false;
+        link = gl.getProgramInfoLog(program) || "link failed";
+        gl.deleteProgram(program);
+        program = null;
+      }
+    }
+    shaders.forEach((s) => gl.deleteShader(s));
+    if (ok) {
+      for (const [block, binding] of Object.entries(BLOCKS)) {
+        const index = gl.getUniformBlockIndex(program, block);
+        if (index !== gl.INVALID_INDEX) gl.uniformBlockBinding(program, index, binding);
+      }
+      const old = this.programs[name];
+      if (old) gl.deleteProgram(old.program);
+      const loc = (u) => gl.getUniformLocation(program, u);
+      this.programs[name] = { program, loc };
+      gl.useProgram(program);
+      if (name === "tile") {
+        gl.uniform1i(loc("height_texture"), UNIT_HEIGHT);
+        gl.uniform1i(loc("ortho_texture"), UNIT_ORTHO);
+      } else if (name === "compose") {
+        for (const [sampler, unit] of Object.entries(UNIT)) gl.uniform1i(loc(sampler), unit);
+        gl.uniform1i(loc("shadow_readout"), 0);
+      }
+      gl.useProgram(null);
+    }
+    return { ok, logs, link };
+  }
+
+  // -- targets ----------------------------------------------------------------------------------
+  texture(internal, w, h, format, type, filter) {
+    const gl = this.gl, tex = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, tex);
+    gl.texStorage2D(gl.TEXTURE_2D, 1, internal, w, h);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, filter);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, filter);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+    return tex;
+  }
+
+  ensureTargets(w, h) {
+    if (this.size && this.size[0] === w && this.size[1] === h) return;
+    const gl = this.gl;
+    if (this.size) {
+      Object.values(this.g).forEach((t) => gl.deleteTexture(t));
+      gl.deleteRenderbuffer(this.depth);
+      gl.deleteFramebuffer(this.gFbo);
+      gl.deleteTexture(this.sky);
+      gl.deleteFramebuffer(this.skyFbo);
+    }
+    this.size = [w, h];
+    this.g = {
+      albedo: this.texture(gl.RGBA8, w, h, gl.RGBA, gl.UNSIGNED_BYTE, gl.NEAREST),
+      position: this.texture(gl.RGBA32F, w, h, gl.RGBA, gl.FLOAT, gl.NEAREST),
+      normal: this.texture(gl.RG16UI, w, h, gl.RG_INTEGER, gl.UNSIGNED_SHORT, gl.NEAREST),
+      distance: this.texture(gl.R32UI, w, h, gl.RED_INTEGER, gl.UNSIGNED_INT, gl.NEAREST),
+    };
+    this.depth = gl.createRenderbuffer();
+    gl.bindRenderbuffer(gl.RENDERBUFFER, this.depth);
+    gl.renderbufferStorage(gl.RENDERBUFFER, gl.DEPTH_COMPONENT32F, w, h);
+    this.gFbo = gl.createFramebuffer();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.gFbo);
+    ["albedo", "position", "normal", "distance"].forEach((name, i) =>
+      gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0 + i, gl.TEXTURE_2D, this.g[name], 0));
+    gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.RENDERBUFFER, this.depth);
+    gl.drawBuffers([0, 1, 2, 3].map((i) => gl.COLOR_ATTACHMENT0 + i));
+    const status = gl.checkFramebufferStatus(gl.FRAMEBUFFER);
+    if (status !== gl.FRAMEBUFFER_COMPLETE) throw new GLError(`the G-buffer is incomplete (status 0x${status.toString(16)})`);
+    this.sky = this.texture(gl.RGBA8, 1, h, gl.RGBA, gl.UNSIGNED_BYTE, gl.LINEAR);
+    this.skyFbo = gl.createFramebuffer();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.skyFbo);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, this.sky, 0);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+  }
+
+  // -- tiles ------------------------------------------------------------------------------------
+  // an ImageBitmap of a height PNG -> its exact bytes (no colour conversion, no premultiply)
+  readBitmap(bitmap) {
+    const gl = this.gl, w = bitmap.width, h = bitmap.height;
+    const tex = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, tex);
+    gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);
+    gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
+    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
+    gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA8, w, h, 0, gl.RGBA, gl.UNSIGNED_BYTE, bitmap);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.decodeFbo);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, tex, 0);
+    const rgba = new Uint8Array(w * h * 4);
+    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, rgba);   // row 0 = the image's top row
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    gl.deleteTexture(tex);
+    return rgba;
+  }
+
+  addTile(key, decoded) {
+    const gl = this.gl, n = TILE_SIZE;
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
+    const heights = this.texture(gl.R16UI, n, n, gl.RED_INTEGER, gl.UNSIGNED_SHORT, gl.NEAREST);
+    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RED_INTEGER, gl.UNSIGNED_SHORT, decoded.raw);
+    const ortho = this.texture(gl.RGBA8, n, n, gl.RGBA, gl.UNSIGNED_BYTE, gl.LINEAR);
+    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RGBA, gl.UNSIGNED_BYTE, decoded.albedo);
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
+    this.tiles.set(key, { heights, ortho });
+  }
+
+  dropTile(key) {
+    const item = this.tiles.get(key);
+    if (!item) return;
+    this.gl.deleteTexture(item.heights);
+    this.gl.deleteTexture(item.ortho);
+    this.tiles.delete(key);
+  }
+
+  // -- read-back for tests and tools --------------------------------------------------------------
+  // the sky target: H rows of [r, g, b], row 0 at the bottom (GL order)
+  readSky() {
+    const gl = this.gl, h = this.size[1], px = new Uint8Array(4 * h);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.skyFbo);
+    gl.readPixels(0, 0, 1, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    return Array.from({ length: h }, (_, i) => [px[4 * i], px[4 * i + 1], px[4 * i + 2]]);
+  }
+
+  // share of G-buffer pixels holding terrain (position.w > 0)
+  terrainShare() {
+    const gl = this.gl, [w, h] = this.size, px = new Float32Array(4 * w * h);
+    gl.bindFramebuffer(gl.READ_FRAMEBUFFER, this.gFbo);
+    gl.readBuffer(gl.COLOR_ATTACHMENT1);
+    gl.readPixels(0, 0, w, h, gl.RGBA, gl.FLOAT, px);
+    gl.readBuffer(gl.COLOR_ATTACHMENT0);
+    gl.bindFramebuffer(gl.READ_FRAMEBUFFER, null);
+    let terrain = 0;
+    for (let i = 3; i < px.length; i += 4) if (px[i] > 0) terrain++;
+    return terrain / (w * h);
+  }
+
+  // -- the frame --------------------------------------------------------------------------------
+  screen(name) {
+    const gl = this.gl;
+    gl.useProgram(this.programs[name].program);
+    gl.bindVertexArray(this.screenVao);
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
+  }
+
+  // tiles: [{z, x, y, key}] front to back, all loaded; returns the number drawn
+  draw(camera, tiles) {
+    const gl = this.gl, [w, h] = camera.viewport;
+    this.ensureTargets(w, h);
+    this.upload("camera_config", cameraConfig(camera.cameraConfig()));
+    gl.disable(gl.BLEND);
+    gl.disable(gl.CULL_FACE);
+
+    gl.disable(gl.DEPTH_TEST);                     // the sky: 1 x H
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.skyFbo);
+    gl.viewport(0, 0, 1, h);
+    this.screen("atmosphere_bg");
+
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.gFbo);   // the geometry pass
+    gl.viewport(0, 0, w, h);
+    gl.depthMask(true);
+    gl.clearBufferfv(gl.COLOR, 0, [0, 0, 0, 0]);
+    gl.clearBufferfv(gl.COLOR, 1, [0, 0, 0, -1]);    // w < 0: sky
+    gl.clearBufferuiv(gl.COLOR, 2, [0, 0, 0, 0]);
+    gl.clearBufferuiv(gl.COLOR, 3, [0, 0, 0, 0]);
+    gl.clearBufferfv(gl.DEPTH, 0, [1]);
+    gl.enable(gl.DEPTH_TEST);
+    gl.depthFunc(gl.LESS);
+    const tile = this.programs.tile;
+    gl.useProgram(tile.program);
+    gl.bindVertexArray(this.vao);
+    const boundsLoc = tile.loc("tile_bounds"), idLoc = tile.loc("tile_id");
+    const [cx, cy] = camera.position;
+    let drawn = 0;
+    for (const t of tiles) {
+      const item = this.tiles.get(t.key);
+      if (!item) continue;
+      gl.activeTexture(gl.TEXTURE0 + UNIT_HEIGHT);
+      gl.bindTexture(gl.TEXTURE_2D, item.heights);
+      gl.activeTexture(gl.TEXTURE0 + UNIT_ORTHO);
+      gl.bindTexture(gl.TEXTURE_2D, item.ortho);
+      const b = tileBounds(t);                       // minus the camera in float64 first
+      gl.uniform4f(boundsLoc, b[0] - cx, b[1] - cy, b[2] - cx, b[3] - cy);
+      if (idLoc) gl.uniform3ui(idLoc, t.x, t.y, t.z);
+      gl.drawElements(gl.TRIANGLE_STRIP, this.indices.length, gl.UNSIGNED_SHORT, 0);
+      drawn++;
+    }
+    gl.disable(gl.DEPTH_TEST);
+
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);       // compose onto the canvas
+    gl.viewport(0, 0, w, h);
+    const inputs = { texin_albedo: this.g.albedo, texin_position: this.g.position,
+                     texin_normal: this.g.normal, texin_atmosphere: this.sky };
+    for (const [name, tex] of Object.entries(inputs)) {
+      gl.activeTexture(gl.TEXTURE0 + UNIT[name]);
+      gl.bindTexture(gl.TEXTURE_2D, tex);
+    }
+    this.screen("compose");
+    gl.bindVertexArray(null);
+    for (let unit = 0; unit < 4; unit++) {          // leave no G-buffer texture bound as input
+      gl.activeTexture(gl.TEXTURE0 + unit);
+      gl.bindTexture(gl.TEXTURE_2D, null);
+    }
+    gl.activeTexture(gl.TEXTURE0);
+    return drawn;
+  }
+}
