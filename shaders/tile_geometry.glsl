@@ -11,11 +11,16 @@
 // Heights: R16UI texel = raw (R * 256 + G of the PNG), alt = raw / 8 m, world z = alt / cos(lat)
 // with lat from the vertex's world y; positions are camera-relative (the CPU subtracts the
 // camera in double precision and passes the tile bounds relative to the camera).
-// Normals (NORMAL_MODE 1, done by tile.vert): central differences of the four neighbours
-// (clamped at the tile border, so one-sided there), n = normalize(hL - hR, hD - hU, 2 * cell).
+// Normals (NORMAL_MODE 1, done by tile.vert): central differences of the four neighbours,
+// n = normalize(hL - hR, hD - hU, 2 * cell).  Height texture N x N (the original): the samples
+// clamp at the tile border, so the difference is one-sided over one cell there (half the slope:
+// light lines along the borders).  (N + 2) x (N + 2) (the renderer's default, TileTextures): the
+// tile's N x N inside a one-texel apron holding the neighbouring tiles' next row/column
+// (terrain/apron.py), so the border normals see both tiles; the positions read the inner N x N
+// only (unchanged), the normals reach one texel into the apron.  Told apart by textureSize.
 //
 // Uniforms: tile_bounds (xmin, ymin, xmax, ymax relative to the camera, metres),
-//           height_texture (usampler2D, R16UI, N x N, NEAREST).
+//           height_texture (usampler2D, R16UI, N x N or (N + 2) x (N + 2) with the apron, NEAREST).
 // Defines read:
 //   CURTAIN_MODE        int  default 1   0 off, 1 normal, 2 highlight, 3 hide non-curtain
 //                                        (only 0 vs. 1..3 matters here)
@@ -59,8 +64,23 @@ highp float tile_sec_lat(highp float y) {
     return cosh(y * TILE_PI / TILE_ORIGIN_SHIFT);
 }
 
+// 1 with the neighbours' apron ((N + 2) x (N + 2) texture), 0 without (N x N)
+highp int tile_height_apron() {
+    return clamp((textureSize(height_texture, 0).x - TILE_EDGE_VERTICES) / 2, 0, 1);
+}
+
+// the tile's own sample at (col, row) of the N x N grid, clamped to it (positions)
 highp uint tile_height_raw(highp ivec2 texel) {
-    return texelFetch(height_texture, clamp(texel, ivec2(0), ivec2(TILE_EDGE_VERTICES - 1)), 0).r;
+    return texelFetch(height_texture, clamp(texel, ivec2(0), ivec2(TILE_EDGE_VERTICES - 1))
+                                      + ivec2(tile_height_apron()), 0).r;
+}
+
+// a sample for the normals: may reach one texel beyond the grid, into the apron (the
+// neighbour's heights); clamped to the texture (without an apron: to the tile, as the original)
+highp uint tile_height_raw_normal(highp ivec2 texel) {
+    highp int apron = tile_height_apron();
+    return texelFetch(height_texture, clamp(texel + ivec2(apron), ivec2(0),
+                                            ivec2(TILE_EDGE_VERTICES - 1 + 2 * apron)), 0).r;
 }
 
 // (col, row) of a grid or curtain vertex id
@@ -111,12 +131,12 @@ TileVertex tile_vertex(highp int vertex_id) {
     return v;
 }
 
-// central differences; cell = tile width / (N - 1)
+// central differences; cell = tile width / (N - 1); at the border through the apron
 highp vec3 tile_vertex_normal(TileVertex v) {
-    highp float h_left = float(tile_height_raw(v.texel - ivec2(1, 0))) * v.height_scale;
-    highp float h_right = float(tile_height_raw(v.texel + ivec2(1, 0))) * v.height_scale;
-    highp float h_down = float(tile_height_raw(v.texel + ivec2(0, 1))) * v.height_scale;
-    highp float h_up = float(tile_height_raw(v.texel - ivec2(0, 1))) * v.height_scale;
+    highp float h_left = float(tile_height_raw_normal(v.texel - ivec2(1, 0))) * v.height_scale;
+    highp float h_right = float(tile_height_raw_normal(v.texel + ivec2(1, 0))) * v.height_scale;
+    highp float h_down = float(tile_height_raw_normal(v.texel + ivec2(0, 1))) * v.height_scale;
+    highp float h_up = float(tile_height_raw_normal(v.texel - ivec2(0, 1))) * v.height_scale;
     highp vec2 quad_size = (tile_bounds.zw - tile_bounds.xy) / float(TILE_EDGE_VERTICES - 1);
     return normalize(vec3(h_left - h_right, h_down - h_up, quad_size.x + quad_size.y));
 }

@@ -13,10 +13,13 @@ from collections import OrderedDict
 
 import numpy as np
 
+from shaderkit.renderer.errors import SourceReadError, TileServerError
 from shaderkit.renderer.terrain.albedo import tile_albedo
+from shaderkit.renderer.terrain.apron import neighbour_ids, square_heights, tile_heights_with_apron
 from shaderkit.renderer.terrain.geo import TileId, tile_bounds
 from shaderkit.renderer.terrain.heights import TILE_SIZE, rgb_to_raw
 from shaderkit.renderer.terrain.tiledata import TileData
+from shaderkit.renderer.terrain.tilesource import fetch_all
 
 TEXTURE_UNIT_HEIGHT = 0
 TEXTURE_UNIT_ORTHO = 1
@@ -44,32 +47,71 @@ def surface_quads_with_curtains(n: int = TILE_SIZE) -> np.ndarray:
     return np.asarray(indices, dtype=np.uint16 if n * n + 4 * n < 65536 else np.uint32)
 
 
-def _square_heights(raw: np.ndarray) -> np.ndarray:
-    # Legacy 64 x 64 tiles lack the shared border: repeat the last row/column (an approximation).
-    if raw.shape == (TILE_SIZE, TILE_SIZE):
-        return raw
-    return np.pad(raw, ((0, TILE_SIZE - raw.shape[0]), (0, TILE_SIZE - raw.shape[1])), mode="edge")
-
-
 class TileTextures:
-    """GPU textures per tile (R16UI heights, RGB8 albedo with mipmaps), least recently used out."""
+    """GPU textures per tile (R16UI heights, RGB8 albedo with mipmaps), least recently used out.
 
-    def __init__(self, ctx, capacity: int = 512):
+    With a ``source`` (and ``apron`` True, the default) the height texture is 67 x 67: the tile's
+    65 x 65 raw heights inside a one-texel ring from its four neighbours at the same zoom, fetched
+    through ``source`` (terrain/apron.py; a missing neighbour: the edge extrapolated), so that
+    tile_geometry.glsl's border normals see both sides of the border.  Without a source, or with
+    ``apron`` False, 65 x 65 as the original (clamped, one-sided differences at the borders); the
+    shader tells the two apart by the texture's size.  ``neighbour_fetches``: neighbour tiles
+    asked of the source for the uploads so far (the sources cache them).
+    """
+
+    def __init__(self, ctx, capacity: int = 512, source=None, *, apron: bool = True):
         self.ctx = ctx
         self.capacity = capacity
+        self.source = source
+        self.apron = apron
         self._items: OrderedDict[TileId, tuple] = OrderedDict()
         self.uploads = 0
+        self.neighbour_fetches = 0
         self.albedo_kinds: set[str] = set()
 
-    def get(self, data: TileData) -> tuple:
+    def _fetch_neighbour(self, known: dict | None):
+        def fetch(tile: TileId) -> TileData | None:
+            if known is not None and tile in known:
+                return known[tile]
+            self.neighbour_fetches += 1
+            try:
+                return self.source.fetch(tile)
+            except (TileServerError, SourceReadError):  # a neighbour that fails: extrapolate
+                return None
+        return fetch
+
+    def heights(self, data: TileData, known: dict | None = None) -> np.ndarray:
+        """The height texture's texels: (65, 65) or, with the apron, (67, 67) uint16, row 0 = north."""
+        if self.source is None or not self.apron:
+            return np.ascontiguousarray(square_heights(rgb_to_raw(data.height_rgb)))
+        return np.ascontiguousarray(tile_heights_with_apron(data, self._fetch_neighbour(known)))
+
+    def prefetch_neighbours(self, tiles: list[TileData], workers: int = 4) -> dict:
+        """The neighbours that uploading ``tiles`` will need, fetched in parallel threads (HTTP
+        latency overlaps), with ``tiles`` themselves: pass the result to ``get`` as ``known``."""
+        known = {d.tile: d for d in tiles}
+        if self.source is None or not self.apron:
+            return known
+        need = [n for d in tiles if d.tile not in self._items
+                for n in neighbour_ids(TileId(*d.tile)).values() if n is not None and n not in known]
+        if need:
+            need = list(dict.fromkeys(need))
+            self.neighbour_fetches += len(need)
+            try:
+                known.update(fetch_all(self.source, need, workers=workers))
+            except (TileServerError, SourceReadError):
+                pass  # get() retries them one by one and extrapolates the ones that fail
+        return known
+
+    def get(self, data: TileData, known: dict | None = None) -> tuple:
         import moderngl
 
         item = self._items.get(data.tile)
         if item is not None:
             self._items.move_to_end(data.tile)
             return item
-        raw = np.ascontiguousarray(_square_heights(rgb_to_raw(data.height_rgb)))
-        heights = self.ctx.texture((TILE_SIZE, TILE_SIZE), 1, raw.tobytes(), dtype="u2")
+        raw = self.heights(data, known)
+        heights = self.ctx.texture((raw.shape[1], raw.shape[0]), 1, raw.tobytes(), dtype="u2")
         heights.filter = (moderngl.NEAREST, moderngl.NEAREST)
         heights.repeat_x = heights.repeat_y = False
         albedo = tile_albedo(data)

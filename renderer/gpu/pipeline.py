@@ -101,7 +101,7 @@ class Pipeline:
         self.cache = cache or ProgramCache(ctx, manifest)
         self.ubos = UniformBuffers(ctx)
         self.targets = Targets(ctx, self.gl)
-        self.textures = TileTextures(ctx, tile_cache)
+        self.textures = TileTextures(ctx, tile_cache, source)  # heights with the neighbours' apron
         self.drawer = TileDrawer(ctx, self.textures)
         self.profile = profile
         self.fetch_workers = fetch_workers
@@ -254,7 +254,8 @@ class Pipeline:
             selection, tiles = self.select(camera, settings)
         uploads = self.textures.uploads
         with self._stage("upload"):
-            kinds = frozenset(self.textures.get(data)[2] for data in tiles)
+            known = self.textures.prefetch_neighbours(tiles, self.fetch_workers)
+            kinds = frozenset(self.textures.get(data, known)[2] for data in tiles)
         stats.uploads = self.textures.uploads - uploads
         stats.selection = selection.stats
         stats.tiles = len(tiles)
