@@ -41,6 +41,24 @@ def latency_summary(seconds: list[float]) -> dict:
             "max_ms": round(ms[-1], 2)}
 
 
+def interleaved_frames(pipeline, camera, runs: dict, reps: int) -> dict:
+    """Frames of several configurations, round robin with a rotating start, so drift and
+    background load favour none.  ``runs``: label -> (settings, program overrides); one warm-up
+    frame each first.  Returns label -> the ``reps`` frames (``pipeline.overrides`` reset)."""
+    labels = list(runs)
+    frames = {label: [] for label in labels}
+    for label in labels:  # warm-up: programs, tiles, textures, first draws
+        pipeline.overrides = runs[label][1]
+        pipeline.render(camera, runs[label][0])
+    for i in range(reps):
+        for label in labels[i % len(labels):] + labels[:i % len(labels)]:
+            settings, overrides = runs[label]
+            pipeline.overrides = overrides
+            frames[label].append(pipeline.render(camera, settings))
+    pipeline.overrides = {}
+    return frames
+
+
 def save_results(name: str, figures: dict) -> Path:
     """Write a run's figures to benchmarks/results/NAME.json (wherever the command ran from)."""
     RESULTS_DIR.mkdir(parents=True, exist_ok=True)

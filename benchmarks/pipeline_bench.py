@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import save_results
+from benchmarks import interleaved_frames, save_results
 
 ROOT = Path(__file__).resolve().parent.parent
 AUSTRIA_DEM = ROOT.parent / "shared" / "data" / "austria_dem_wgs84.tif"
@@ -127,17 +127,7 @@ class _FakeCtx:
 
 
 def _interleaved(pipeline, camera, runs: dict, reps: int) -> dict:
-    labels = list(runs)
-    frames = {label: [] for label in labels}
-    for label in labels:  # warm-up: programs, tiles, textures, first draws
-        pipeline.overrides = runs[label][1]
-        pipeline.render(camera, runs[label][0])
-    for i in range(reps):
-        for label in labels[i % len(labels):] + labels[:i % len(labels)]:
-            settings, overrides = runs[label]
-            pipeline.overrides = overrides
-            frames[label].append(pipeline.render(camera, settings))
-    pipeline.overrides = {}
+    frames = interleaved_frames(pipeline, camera, runs, reps)
     out = {}
     for label, fs in frames.items():
         totals = [f.stats.total_ms for f in fs]

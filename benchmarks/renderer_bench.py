@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import save_results
+from benchmarks import interleaved_frames, save_results
 from shaderkit.renderer.reference.uber import uber_handles
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,20 +43,8 @@ STAGES = ("atmosphere", "geometry", "compose")
 
 
 def _interleaved(pipeline, camera, runs: dict, reps: int) -> dict:
-    """Frames of several configurations, round robin with a rotating start, so drift and
-    background load favour none.  ``runs``: label -> (settings, program overrides).
-    Returns label -> (last frame, median stage ms, median frame ms)."""
-    labels = list(runs)
-    frames = {label: [] for label in labels}
-    for label in labels:  # warm-up: programs, tiles, textures
-        pipeline.overrides = runs[label][1]
-        pipeline.render(camera, runs[label][0])
-    for i in range(reps):
-        for label in labels[i % len(labels):] + labels[:i % len(labels)]:
-            settings, overrides = runs[label]
-            pipeline.overrides = overrides
-            frames[label].append(pipeline.render(camera, settings))
-    pipeline.overrides = {}
+    """``interleaved_frames`` summed up: label -> (last frame, median stage ms, median frame ms)."""
+    frames = interleaved_frames(pipeline, camera, runs, reps)
     return {label: (fs[-1], {s: statistics.median(f.stats.stages_ms.get(s, 0.0) for f in fs) for s in STAGES},
                     statistics.median(f.stats.total_ms for f in fs)) for label, fs in frames.items()}
 

@@ -18,6 +18,7 @@ Needs a display: ``$DISPLAY``, else an Xvfb it starts (``apt-get install xvfb``)
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -60,6 +61,24 @@ def _view_cmd(size, *args):
 
 def _env(display):
     return dict(os.environ, DISPLAY=display, PYTHONPATH=REPO)
+
+
+@contextlib.contextmanager
+def _running_viewer(display, size: str, *args):
+    """A ``view`` subprocess, yielded once it logged "view: ready"; SIGTERM and its exit awaited
+    when the block ends, killed where that did not happen (an error, a timeout)."""
+    proc = subprocess.Popen(_view_cmd(size, *args), env=_env(display), stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stderr:
+            if "view: ready" in line:
+                break
+        yield proc
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def _median_interval(times, skip):
@@ -123,11 +142,7 @@ def measure_latency(display, size: str, edits: int, on_demand: bool, tmp: str) -
         original = fh.read()
     report = os.path.join(tmp, f"latency-{on_demand}.json")
     args = ["--shaders", root, "--report", report] + (["--on-demand"] if on_demand else [])
-    proc = subprocess.Popen(_view_cmd(size, *args), env=_env(display), stderr=subprocess.PIPE, text=True)
-    try:
-        for line in proc.stderr:
-            if "view: ready" in line:
-                break
+    with _running_viewer(display, size, *args):
         time.sleep(1.5)   # the first frames (compiles, uploads) are done
         writes = []
         for k in range(1, edits + 1):
@@ -136,12 +151,6 @@ def measure_latency(display, size: str, edits: int, on_demand: bool, tmp: str) -
             with open(compose, "w") as fh:
                 fh.write(text)
             time.sleep(0.6)
-        proc.send_signal(signal.SIGTERM)
-        proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     with open(report) as fh:
         doc = json.load(fh)
     start = doc["clock_start"]
@@ -182,22 +191,11 @@ def _cpu_seconds(pid: int) -> float:
 def measure_idle(display, size: str, seconds: float) -> dict:
     out = {}
     for mode, extra in (("on demand", ["--on-demand"]), ("continuous", [])):
-        proc = subprocess.Popen(_view_cmd(size, "--no-watch", *extra), env=_env(display),
-                                stderr=subprocess.PIPE, text=True)
-        try:
-            for line in proc.stderr:
-                if "view: ready" in line:
-                    break
+        with _running_viewer(display, size, "--no-watch", *extra) as proc:
             time.sleep(2.0)
             c0, t0 = _cpu_seconds(proc.pid), time.perf_counter()
             time.sleep(seconds)
             c1, t1 = _cpu_seconds(proc.pid), time.perf_counter()
-            proc.send_signal(signal.SIGTERM)
-            proc.communicate(timeout=30)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
         out[mode] = (c1 - c0) / (t1 - t0)
     return {"size": size, "seconds": seconds, "cpu_per_s_on_demand": out["on demand"],
             "cpu_per_s_continuous": out["continuous"]}

@@ -80,9 +80,10 @@ def fill_nodata(heights: np.ndarray) -> np.ndarray:
     return filled
 
 
-def _bilinear(level: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """Sample at fractional cell-centre coordinates, clamped to the edge."""
-    n_r, n_c = level.shape
+def bilinear_window(level: np.ndarray, off_r: int, off_c: int, n_r: int, n_c: int,
+                    rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Sample at fractional cell-centre coordinates of a level of n_r x n_c cells, clamped to its
+    edge, from ``level``: the window of it at (off_r, off_c) that holds the samples' cells."""
     rows = np.clip(rows, 0.0, n_r - 1.0)
     cols = np.clip(cols, 0.0, n_c - 1.0)
     r0 = np.minimum(np.floor(rows).astype(np.intp), n_r - 2) if n_r > 1 else np.zeros(rows.shape, np.intp)
@@ -91,9 +92,15 @@ def _bilinear(level: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarr
     c1 = np.minimum(c0 + 1, n_c - 1)
     fr = rows - r0
     fc = cols - c0
-    top = level[r0, c0] * (1.0 - fc) + level[r0, c1] * fc
-    bottom = level[r1, c0] * (1.0 - fc) + level[r1, c1] * fc
+    lr0, lr1, lc0, lc1 = r0 - off_r, r1 - off_r, c0 - off_c, c1 - off_c
+    top = level[lr0, lc0] * (1.0 - fc) + level[lr0, lc1] * fc
+    bottom = level[lr1, lc0] * (1.0 - fc) + level[lr1, lc1] * fc
     return top * (1.0 - fr) + bottom * fr
+
+
+def _bilinear(level: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Sample at fractional cell-centre coordinates, clamped to the edge."""
+    return bilinear_window(level, 0, 0, *level.shape, rows, cols)
 
 
 class _Pyramid:

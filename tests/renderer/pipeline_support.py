@@ -78,6 +78,11 @@ def check_golden(name: str, actual: np.ndarray, table_key: str | None = None) ->
 
 
 # -- fixtures shared by the pipeline tests (imported into each test module) ------------------------
+# pytest finds a fixture only in the test module's namespace (or a conftest), with every fixture
+# it depends on: ``from .pipeline_support import *`` brings a test of the embedded pipeline the
+# four it needs (each importing module keeps its own session instances, as explicit imports do).
+__all__ = ["embedded_pipeline", "embedded_source", "gl_ok", "shared_cache"]
+
 SMALL = (160, 90)
 
 

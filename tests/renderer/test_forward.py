@@ -29,14 +29,8 @@ import pytest
 from shaderkit.renderer.errors import UsageError
 from shaderkit.renderer.scene.settings import RenderSettings, set_fields
 
-from .pipeline_support import (  # noqa: F401
-    SMALL,
-    default_camera,
-    embedded_pipeline,
-    embedded_source,
-    gl_ok,
-    shared_cache,
-)
+from .pipeline_support import *  # the embedded pipeline's fixtures (pytest looks for them here)
+from .pipeline_support import SMALL, default_camera
 
 pytestmark = pytest.mark.usefixtures("gl_ok")
 

@@ -9,16 +9,8 @@ import pytest
 from shaderkit.renderer.contact_sheet import contact_sheet
 from shaderkit.renderer.scene.settings import OVERLAY_NAMES, RenderSettings
 
-from .pipeline_support import (  # noqa: F401
-    PROJECT,
-    SMALL,
-    check_golden,
-    default_camera,
-    embedded_pipeline,
-    embedded_source,
-    gl_ok,
-    shared_cache,
-)
+from .pipeline_support import *  # the embedded pipeline's fixtures (pytest looks for them here)
+from .pipeline_support import PROJECT, SMALL, check_golden, default_camera
 
 pytestmark = pytest.mark.usefixtures("gl_ok")
 

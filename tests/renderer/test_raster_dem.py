@@ -461,7 +461,7 @@ def test_pyramid_serves_from_nginx_unchanged(pyramid):
 @pytest.mark.slow
 @pytest.mark.usefixtures("gl_context")
 def test_20k_dem_renders_within_1_gb(tmp_path):
-    from shaderkit.renderer.terrain.raster import write_smooth_dem
+    from shaderkit.renderer.terrain.smoothdem import write_smooth_dem
 
     big = write_smooth_dem(tmp_path / "big.tif", size=20000)  # 1.6 GB of float32 cells, ~0.4 GB on disk
     # a fresh parent, so ru_maxrss of its children is the render's alone
