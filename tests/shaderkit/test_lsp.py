@@ -1,0 +1,299 @@
+"""``shaderkit lsp`` end to end: a real LSP client (pygls) talks to ``python cli.py lsp`` over stdio."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pygls")
+
+from lsprotocol import types
+from pygls.lsp.client import LanguageClient
+from pygls.uris import from_fs_path
+
+ROOT = Path(__file__).resolve().parents[2]
+EXTRA: list[str] = []
+
+MANIFEST = """\
+targets = ["gl330"]
+
+[axes.QUALITY]
+values = [0, 1, 2]
+default = 1
+doc = "how good it looks"
+
+[sets.look.high]
+axes = { QUALITY = 2 }
+
+[programs.main]
+vertex = "main.vert"
+fragment = "main.frag"
+axes = ["QUALITY"]
+"""
+VERT = "#version 330\nvoid main() { gl_Position = vec4(0.0); }\n"
+FRAG = """\
+#version 330
+#include "lib.glsl"
+#define GAIN 2.0
+out vec4 color;
+void main() { color = vec4(shade() * GAIN * float(QUALITY)); }
+"""
+LIB = "float shade() {\n    return 0.5;\n}\n"
+LIB_BROKEN = "float shade() {\n    return 0.5 + missing_value;\n}\n"
+
+
+def _project(tmp_path: Path, manifest: str = MANIFEST) -> Path:
+    (tmp_path / "programs.toml").write_text(manifest)
+    (tmp_path / "main.vert").write_text(VERT)
+    (tmp_path / "main.frag").write_text(FRAG)
+    (tmp_path / "lib.glsl").write_text(LIB)
+    return tmp_path
+
+
+class Client:
+    """A pygls client on ``cli.py lsp`` that records published diagnostics and messages."""
+
+    def __init__(self):
+        self.lc = LanguageClient("shaderkit-test", "1")
+        self.diagnostics: dict[str, list] = {}
+        self.messages: list[str] = []
+        self.changed = asyncio.Event()
+
+        @self.lc.feature(types.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS)
+        def _diags(params):
+            self.diagnostics[params.uri] = params.diagnostics
+            self.changed.set()
+
+        @self.lc.feature(types.WINDOW_SHOW_MESSAGE)
+        def _show(params):
+            self.messages.append(params.message)
+
+        @self.lc.feature(types.WINDOW_LOG_MESSAGE)
+        def _log(params):
+            self.messages.append(params.message)
+
+    async def start(self, root: Path, **kwargs):
+        await self.lc.start_io(sys.executable, "cli.py", "lsp", "--debounce-ms", "50", *EXTRA, cwd=str(ROOT),
+                               **kwargs)
+        await self.lc.initialize_async(types.InitializeParams(
+            capabilities=types.ClientCapabilities(), root_uri=from_fs_path(str(root)),
+            workspace_folders=[types.WorkspaceFolder(from_fs_path(str(root)), "project")]))
+        self.lc.initialized(types.InitializedParams())
+
+    def open(self, path: Path, text: str | None = None, version: int = 1):
+        uri = from_fs_path(str(path))
+        self.lc.text_document_did_open(types.DidOpenTextDocumentParams(types.TextDocumentItem(
+            uri, "glsl", version, path.read_text() if text is None else text)))
+        return uri
+
+    def change(self, uri: str, text: str, version: int):
+        self.lc.text_document_did_change(types.DidChangeTextDocumentParams(
+            types.VersionedTextDocumentIdentifier(version, uri),
+            [types.TextDocumentContentChangeWholeDocument(text)]))
+
+    async def wait_for(self, predicate, timeout: float = 20.0):
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise AssertionError(f"timed out; diagnostics {self.diagnostics}, messages {self.messages}")
+            self.changed.clear()
+            try:
+                await asyncio.wait_for(self.changed.wait(), min(remaining, 0.5))
+            except TimeoutError:
+                pass
+
+    async def stop(self):
+        try:
+            await asyncio.wait_for(self.lc.shutdown_async(None), 10)
+            self.lc.exit(None)
+        finally:
+            await self.lc.stop()
+
+
+def _errors(diags):
+    return [d for d in diags or () if d.severity == types.DiagnosticSeverity.Error]
+
+
+def test_unsaved_error_in_an_include_is_published_where_it_belongs_and_clears(tmp_path, gl_context,
+                                                                                  glslang_validator):
+    root = _project(tmp_path)
+    lib_uri = from_fs_path(str(root / "lib.glsl"))
+
+    async def scenario():
+        c = Client()
+        await c.start(root)
+        try:
+            uri = c.open(root / "lib.glsl", LIB_BROKEN)   # unsaved text: the disk's file is fine
+            assert uri == lib_uri
+            started = time.monotonic()
+            await c.wait_for(lambda: _errors(c.diagnostics.get(lib_uri)))
+            assert time.monotonic() - started < 15
+            errs = _errors(c.diagnostics[lib_uri])
+            first = next(d for d in errs if "missing_value" in d.message)
+            assert (first.range.start.line, first.range.start.character) == (1, 17)
+            assert first.range.end.character == 17 + len("missing_value")
+            assert "(in program main, variant default, target gl330" in first.message
+            chain = [(r.location.uri, r.location.range.start.line) for r in first.related_information]
+            assert (from_fs_path(str(root / "main.frag")), 1) in chain
+            # nothing lands in main.frag: the error belongs to the included file
+            assert not _errors(c.diagnostics.get(from_fs_path(str(root / "main.frag"))))
+
+            c.change(lib_uri, LIB, 2)
+            await c.wait_for(lambda: not _errors(c.diagnostics.get(lib_uri)))
+        finally:
+            await c.stop()
+
+    asyncio.run(scenario())
+
+
+def test_navigation_includes_macros_and_axis_hover(tmp_path):
+    root = _project(tmp_path)
+    frag = root / "main.frag"
+    frag_uri = from_fs_path(str(frag))
+
+    async def scenario():
+        c = Client()
+        await c.start(root)
+        try:
+            c.open(frag)
+            doc = types.TextDocumentIdentifier(frag_uri)
+            where = await c.lc.text_document_definition_async(
+                types.DefinitionParams(doc, types.Position(1, 12)))
+            assert [loc.uri for loc in where] == [from_fs_path(str(root / "lib.glsl"))]
+
+            gain_col = FRAG.splitlines()[4].index("GAIN") + 1
+            where = await c.lc.text_document_definition_async(
+                types.DefinitionParams(doc, types.Position(4, gain_col)))
+            assert [(loc.uri, loc.range.start.line, loc.range.start.character) for loc in where] == \
+                [(frag_uri, 2, 8)]
+
+            q_col = FRAG.splitlines()[4].index("QUALITY") + 2
+            where = await c.lc.text_document_definition_async(
+                types.DefinitionParams(doc, types.Position(4, q_col)))
+            assert [(loc.uri, loc.range.start.line) for loc in where] == \
+                [(from_fs_path(str(root / "programs.toml")), 2)]
+
+            hover = await c.lc.text_document_hover_async(types.HoverParams(doc, types.Position(4, q_col)))
+            text = hover.contents.value
+            assert "values [0, 1, 2]" in text and "default 1" in text and "how good it looks" in text
+            assert "`look.high`: QUALITY = 2" in text
+
+            links = await c.lc.text_document_document_link_async(types.DocumentLinkParams(doc))
+            assert [(l.range.start.line, l.target) for l in links] == [(1, from_fs_path(str(root / "lib.glsl")))]
+        finally:
+            await c.stop()
+
+    asyncio.run(scenario())
+
+
+def test_broken_manifest_gives_one_diagnostic_at_its_line_and_bad_files_do_not_crash(tmp_path):
+    root = _project(tmp_path, MANIFEST.replace('default = 1\n', 'default = = 1\n'))
+    manifest_uri = from_fs_path(str(root / "programs.toml"))
+    (root / "latin1.glsl").write_bytes(b"// caf\xe9\nfloat x() { return 1.0; }\n")
+    (root / "stray.frag").write_bytes(b'#version 330\n#include "latin1.glsl"\nvoid main() {}\n')
+
+    async def scenario():
+        c = Client()
+        await c.start(root)
+        try:
+            c.open(root / "main.frag")
+            await c.wait_for(lambda: c.diagnostics.get(manifest_uri))
+            diags = c.diagnostics[manifest_uri]
+            assert len(diags) == 1
+            assert diags[0].range.start.line == 4 and "malformed TOML" in diags[0].message
+
+            # a stage file whose include is not UTF-8: the decode error, at its byte
+            stray = c.open(root / "stray.frag")
+            latin = from_fs_path(str(root / "latin1.glsl"))
+            await c.wait_for(lambda: _errors(c.diagnostics.get(latin)) and stray in c.diagnostics)
+            err = _errors(c.diagnostics[latin])[0]
+            assert "not valid UTF-8" in err.message and err.range.start.line == 0
+            assert [d.severity for d in c.diagnostics[stray]] == [types.DiagnosticSeverity.Information]
+
+            # the manifest fixed in the editor (unsaved): its diagnostic clears
+            c.open(root / "programs.toml", MANIFEST)
+            await c.wait_for(lambda: not c.diagnostics.get(manifest_uri))
+        finally:
+            await c.stop()
+
+    asyncio.run(scenario())
+
+
+def test_a_missing_compiler_is_one_message_and_preprocess_errors_still_show(tmp_path):
+    root = _project(tmp_path, MANIFEST.replace('targets = ["gl330"]', 'targets = ["es300"]'))
+    (root / "main.vert").write_text(VERT.replace("330", "300 es"))
+    frag = FRAG.replace("#version 330", "#version 300 es\nprecision mediump float;")
+    env = dict(os.environ, PATH=str(tmp_path / "no-bin"))   # no glslangValidator on it
+
+    async def scenario():
+        c = Client()
+        await c.start(root, env=env)
+        try:
+            uri = c.open(root / "main.frag", frag)
+            await c.wait_for(lambda: any("unavailable" in m for m in c.messages))
+            c.change(uri, frag.replace('"lib.glsl"', '"nowhere.glsl"'), 2)
+            await c.wait_for(lambda: _errors(c.diagnostics.get(uri)))
+            err = _errors(c.diagnostics[uri])[0]
+            assert err.range.start.line == 2 and "nowhere.glsl" in err.message
+            assert sum("unavailable" in m for m in c.messages) == 1
+        finally:
+            await c.stop()
+
+    asyncio.run(scenario())
+
+
+def test_reports_posted_to_a_running_serve_show_at_their_lines_marked_with_the_client(tmp_path):
+    import json
+    import threading
+    from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+
+    root = _project(tmp_path)
+    page = {"revision": 3, "epoch": "e", "clients_total": 1, "offset": 0, "next": None, "clients": [{
+        "client": "pixel-7", "vendor": "ARM", "renderer": "Mali-G710", "reports": [{
+            "client": "pixel-7", "revision": 3, "program": "main", "variant": "QUALITY=1", "target": "es300",
+            "renderer": "Mali-G710", "received": 1.0, "diagnostics": [{
+                "severity": "error", "message": "'shade' : no matching overloaded function found",
+                "path": "lib.glsl", "line": 2, "column": 5, "included_from": [{"path": "main.frag", "line": 2}],
+                "source_text": "    return 0.5;"}]}]}]}
+
+    class Serve(BaseHTTPRequestHandler):
+        def do_GET(self):
+            body = json.dumps(page).encode()
+            self.send_response(200 if self.path.startswith("/diagnostics") else 404)
+            self.send_header("Content-Type", "application/json")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *args):
+            pass
+
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), Serve)
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    lib_uri = from_fs_path(str(root / "lib.glsl"))
+
+    async def scenario():
+        c = Client()
+        await c.start(root)
+        try:
+            c.open(root / "main.frag")
+            await c.wait_for(lambda: any("[pixel-7]" in d.message for d in c.diagnostics.get(lib_uri, ())))
+            d = next(d for d in c.diagnostics[lib_uri] if "[pixel-7]" in d.message)
+            assert (d.range.start.line, d.range.start.character) == (1, 4)
+            assert "reported by pixel-7 (Mali-G710): program main, variant QUALITY=1, target es300" in d.message
+        finally:
+            await c.stop()
+
+    EXTRA[:] = ["--server", f"http://127.0.0.1:{httpd.server_address[1]}", "--root", str(root), "--poll-s", "0.2"]
+    try:
+        asyncio.run(scenario())
+    finally:
+        EXTRA[:] = []
+        httpd.shutdown()
+        httpd.server_close()
