@@ -74,6 +74,7 @@ class FrameStats:
     selection: SelectionStats | None = None
     programs: dict = field(default_factory=dict)    # program -> hash prefix
     cascades_drawn: int = 0                         # shadow cascades rendered this frame
+    pending: int = 0                                # streaming: tiles wanted but not loaded yet
 
     def as_json(self) -> dict:
         out = {k: v for k, v in self.__dict__.items() if k != "selection"}
@@ -93,7 +94,8 @@ class Frame:
 
 class Pipeline:
     def __init__(self, ctx, source, *, manifest=DEFAULT_MANIFEST, cache: ProgramCache | None = None,
-                 profile: bool = False, tile_cache: int = 512, fetch_workers: int = 4):
+                 profile: bool = False, tile_cache: int = 512, fetch_workers: int = 4,
+                 streaming: bool = False):
         self.ctx = ctx
         self.source = source
         self.gl = RawGL(ctx)
@@ -113,6 +115,13 @@ class Pipeline:
         self.last_frame: Frame | None = None
         self.overrides: dict = {}  # program name -> handle used instead (benchmarks: uber shaders)
         self._forward_fbo = None   # (output target, G-buffer, framebuffer) of the forward frame
+        # streaming (the viewer): tiles load on worker threads, a frame draws what has arrived
+        self.loader = None
+        if streaming:
+            from shaderkit.renderer.terrain.streaming import TileLoader
+
+            self.loader = TileLoader(source, workers=fetch_workers, capacity=max(2 * tile_cache, 64),
+                                     neighbours=self.textures.source is not None and self.textures.apron)
 
     # -- programs ------------------------------------------------------------------------------
     def is_forward(self, settings: RenderSettings) -> bool:
@@ -144,17 +153,91 @@ class Pipeline:
         return handles
 
     # -- tiles ---------------------------------------------------------------------------------
-    def select(self, camera: Camera, settings: RenderSettings):
+    def _selected(self, camera: Camera, settings: RenderSettings):
         sort = "sw_corner" if settings.sort == "off" else settings.sort
         selection = select_tiles(camera, quality=settings.quality, source=self.source, sort=sort,
                                  max_tiles=settings.max_tiles)
         ids = list(selection.tiles)
         if settings.sort == "off":  # the unsorted baseline: a seeded random order
             np.random.default_rng(0).shuffle(ids)
+        return selection, ids
+
+    def select(self, camera: Camera, settings: RenderSettings):
+        selection, ids = self._selected(camera, settings)
         fetched = fetch_all(self.source, ids, workers=self.fetch_workers)
         if getattr(self.source, "coverage", None) is None and any(d.empty for d in fetched.values()):
             ids, fetched = self._fall_back(ids, fetched, camera)
         return selection, [fetched[t] for t in ids if not fetched[t].empty]
+
+    def select_streaming(self, camera: Camera, settings: RenderSettings):
+        """The streaming frame's tiles, with no I/O: ``(selection, tiles, known, missing)``.
+        The selected tiles are asked of the loader; one not loaded yet is stood in for by its
+        nearest loaded ancestor (drawn once; where loaded children overlap it, the depth test
+        decides).  ``missing``: tiles this frame lacks (0: the blocking frame's tiles, in its order)."""
+        from shaderkit.renderer.terrain.geo import TileId
+
+        loader = self.loader
+        loader.raise_error()
+        selection, ids = self._selected(camera, settings)
+        ids = [TileId(*t) for t in ids]
+        loader.request(ids)
+        complete_coverage = getattr(self.source, "coverage", None) is not None
+        drawn, known, seen = [], {}, set()
+        missing = 0
+
+        def use(tile, entry):
+            if tile not in seen:
+                seen.add(tile)
+                drawn.append(entry[0])
+                known.update(entry[1])
+
+        def stand_in(tile):  # the nearest loaded, non-empty ancestor (the first unknown one asked for)
+            asked = False
+            while tile.z > 0:
+                tile = tile.parent()
+                entry = loader.get(tile)
+                if entry is None and not asked and not complete_coverage:
+                    loader.add(tile)
+                    asked = True
+                if entry is not None and not entry[0].empty:
+                    return tile, entry
+            return None
+
+        empties = {}
+        for tile in ids:
+            entry = loader.get(tile)
+            if entry is not None and not entry[0].empty:
+                use(tile, entry)
+                continue
+            if entry is not None and complete_coverage:
+                continue  # an empty tile of a DEM: no data there (as the blocking frame)
+            if entry is None:
+                missing += 1
+                found = stand_in(tile) if tile.z > 0 else None
+            else:  # an empty tile of a folder or server: the nearest ancestor with data (_fall_back)
+                found = stand_in(tile)
+                empties[tile] = entry[0]
+                if any(loader.get(a) is None for a in _ancestors(tile, found and found[0])):
+                    missing += 1   # an ancestor between is not loaded yet
+            if found is not None:
+                use(*found)
+        if empties and not missing:  # complete: the blocking frame's fall-back, from memory
+            fetched = {t: loader.get(t)[0] for t in ids}
+            for tile in empties:
+                a = tile
+                while a.z > 0:
+                    a = a.parent()
+                    entry = loader.get(a)
+                    if entry is None:
+                        break
+                    fetched[a] = entry[0]
+            order, _ = self._fall_back(ids, fetched, camera)
+            drawn, known = [], {}
+            for tile in order:
+                entry = loader.get(tile)
+                drawn.append(entry[0])
+                known.update(entry[1])
+        return selection, drawn, known, missing
 
     def _fall_back(self, ids, fetched, camera):
         """Tile folders and servers may lack zooms: draw the nearest ancestor that exists instead
@@ -226,8 +309,11 @@ class Pipeline:
         draw()
 
     # -- the frame -----------------------------------------------------------------------------
-    def render(self, camera: Camera, settings: RenderSettings | None = None) -> Frame:
+    def render(self, camera: Camera, settings: RenderSettings | None = None, *, wait: bool = False) -> Frame:
+        """One frame.  A streaming pipeline draws the tiles loaded so far (``stats.pending``: how
+        many it lacks) unless ``wait``; otherwise every tile is fetched first (the default)."""
         settings = settings or RenderSettings()
+        stream = self.loader is not None and not wait
         stats = self._stats = FrameStats()
         before = self.cache.stats.as_json()
         self._warm_s = 0.0
@@ -251,11 +337,18 @@ class Pipeline:
                     camera, light, settings.shadow_cascades, settings.shadow_map_size))
             self.ubos.bind()
         with self._stage("select"):
-            selection, tiles = self.select(camera, settings)
+            if stream:
+                selection, tiles, known, stats.pending = self.select_streaming(camera, settings)
+            else:
+                selection, tiles = self.select(camera, settings)
         uploads = self.textures.uploads
         with self._stage("upload"):
-            known = self.textures.prefetch_neighbours(tiles, self.fetch_workers)
+            if not stream:
+                known = self.textures.prefetch_neighbours(tiles, self.fetch_workers)
             kinds = frozenset(self.textures.get(data, known)[2] for data in tiles)
+            if self.loader is not None and not stream:  # what the waiting frame fetched: loaded
+                for data in tiles:
+                    self.loader.put(data, {n: known[n] for n in _neighbours(data.tile) if n in known})
         stats.uploads = self.textures.uploads - uploads
         stats.selection = selection.stats
         stats.tiles = len(tiles)
@@ -399,6 +492,8 @@ class Pipeline:
         return pick(frame.camera, frame.camera.pixel_to_ndc(x + 0.5, y + 0.5), code, codec)
 
     def release(self) -> None:
+        if self.loader is not None:
+            self.loader.close()
         if self._forward_fbo is not None:
             self._forward_fbo[2].release()
             self._forward_fbo = None
@@ -410,3 +505,19 @@ class Pipeline:
         self.heightmap.release()
         if self._owns_cache:
             self.cache.release()
+
+
+def _ancestors(tile, ancestor=None):
+    """The tiles strictly between ``tile`` and its ``ancestor`` (None: every ancestor, the root too)."""
+    out = []
+    stop = -1 if ancestor is None else ancestor.z
+    while tile.z > 0 and tile.z - 1 > stop:
+        tile = tile.parent()
+        out.append(tile)
+    return out
+
+
+def _neighbours(tile):
+    from shaderkit.renderer.terrain.apron import neighbour_ids
+
+    return [n for n in neighbour_ids(tile).values() if n is not None]

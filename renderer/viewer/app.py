@@ -112,6 +112,8 @@ class Viewer(WindowMixin, InputMixin, ReloadMixin, FrameMixin, ExportMixin, Loop
         self.frames = 0
         self.frame_times: list[float] = []          # perf_counter when each frame was shown
         self.frame_ms: deque = deque(maxlen=60)
+        self.frame_pending: list[int] = []          # tiles each frame drew without (still loading)
+        self._arrivals_seen = 0
         self.frame_cameras: list = []               # camera position of each frame (the report)
         self.events: list[dict] = []                # the report's log: reloads, compiles, errors
         self.messages: deque = deque(maxlen=4)      # (until, text)

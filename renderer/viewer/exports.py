@@ -38,7 +38,9 @@ class ExportMixin:
             n += 1
 
     def _present_for_screenshot(self, path: str) -> None:
-        """The last frame (as shown, text included) drawn once more and saved."""
+        """The last frame (as shown, text included) drawn once more and saved; tiles it lacked
+        (streaming) are loaded first."""
+        self._complete_last_frame()
         self._screenshot_next = path
         self._present()
 
@@ -75,6 +77,7 @@ class ExportMixin:
         doc = {"frames": self.frames, "frame_times": [round(t, 5) for t in self.frame_times],
                "clock_start": self._start,   # time.perf_counter() (CLOCK_MONOTONIC) at t = 0
                "frame_ms": list(self.frame_ms),
+               "frame_pending": list(self.frame_pending),   # tiles each frame lacked (streaming)
                "frame_cameras": self.frame_cameras, "events": self.events, "quit": self._stop_reason,
                "continuous": self.continuous, "errors": self.shader_errors() if hasattr(self, "cache") else [],
                "camera": {"position": self.controller.position.tolist(),

@@ -44,8 +44,6 @@ class FrameMixin:
         return new and self.frames > 0
 
     def _draw(self) -> None:
-        import moderngl
-
         from shaderkit.renderer.gpu.program_cache import ProgramBuildError
 
         fw, fh = self._framebuffer_size()
@@ -56,8 +54,11 @@ class FrameMixin:
             self._present(extra=["compiling ..."])   # the old picture while the driver works
         camera = self.controller.camera
         start = time.perf_counter()
+        # tiles stream in (frames draw what has arrived), except the first frame, which has no
+        # tile to stand in for the missing ones yet, and a frame to be saved (P, SIGUSR1)
+        wait = self.frames == 0 or self._screenshot_next is not None
         try:
-            frame = self.pipeline.render(camera, settings)
+            frame = self.pipeline.render(camera, settings, wait=wait)
         except ProgramBuildError as err:   # a variant whose first build fails: nothing to keep
             self._note(f"cannot build {err.key}; back to the previous settings")
             self._event("build_error", text=err.text)
@@ -77,7 +78,17 @@ class FrameMixin:
                        f"first draw {s.driver_first_draw_ms:.0f} ms")
             self._event("compile", programs=s.compiles, link_ms=round(s.driver_link_ms, 2),
                         first_draw_ms=round(s.driver_first_draw_ms, 2))
-        image = frame.image
+        self._show_image(frame.image)
+        self.frame_pending.append(s.pending)
+        self._present()
+        self.frames += 1
+        self.frame_times.append(self._now())
+        self.frame_cameras.append(camera.position.tolist())
+        self.dirty = False
+
+    def _show_image(self, image) -> None:
+        import moderngl
+
         h, w = image.shape[:2]
         if self.frame_tex is None or self.frame_tex.size != (w, h):
             if self.frame_tex is not None:
@@ -85,11 +96,13 @@ class FrameMixin:
             self.frame_tex = self.ctx.texture((w, h), 3, alignment=1)
             self.frame_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.frame_tex.write(np.ascontiguousarray(image).tobytes(), alignment=1)
-        self._present()
-        self.frames += 1
-        self.frame_times.append(self._now())
-        self.frame_cameras.append(camera.position.tolist())
-        self.dirty = False
+
+    def _complete_last_frame(self) -> None:
+        """The last frame again with every tile loaded (waits), where it lacked some."""
+        last = self.pipeline.last_frame
+        if last is None or not last.stats.pending:
+            return
+        self._show_image(self.pipeline.render(last.camera, last.settings, wait=True).image)
 
     def _overlay_blocks(self, extra=()) -> list[Block]:
         blocks = []

@@ -23,7 +23,7 @@ class LoopMixin:
         import glfw
 
         busy = (self.continuous or self.dirty or self.controller.flying or self._drag is not None
-                or self._reload_started is not None)
+                or self._reload_started is not None or self._tiles_arrived())
         if busy:
             glfw.poll_events()
             return
@@ -54,12 +54,19 @@ class LoopMixin:
             self._anim_time = self._now()
         if self.controller.update(self._anim_time):
             self._touch()
+        if self._tiles_arrived():   # streamed tiles came in: the picture changes
+            self._arrivals_seen = self.pipeline.loader.arrivals
+            self._touch()
         if any(until <= self._now() for until, _ in self.messages):
             self.messages = deque(((u, t) for u, t in self.messages if u > self._now()), maxlen=4)
             if self.show_hud:
                 self._touch()
         if self.continuous or self.dirty:
             self._draw()
+
+    def _tiles_arrived(self) -> bool:
+        loader = getattr(getattr(self, "pipeline", None), "loader", None)
+        return loader is not None and loader.arrivals != self._arrivals_seen
 
     def run(self) -> int:
         import glfw

@@ -33,6 +33,16 @@ void main() { colour = texture(image, uv); }
 """
 
 
+def _wake() -> None:
+    """From a tile loader's thread: wake glfw_wait_events (on demand sleeps there)."""
+    import glfw
+
+    try:
+        glfw.post_empty_event()
+    except Exception:   # noqa: BLE001, S110 - glfw terminated (shutting down): nothing to wake
+        pass
+
+
 class WindowMixin:
     """Opens the window and the GL objects; the callbacks call ``key`` / ``press`` / ``cursor`` /
     ``release`` / ``scroll`` / ``_touch`` / ``_quit`` of ``inputs.InputMixin``."""
@@ -86,7 +96,10 @@ class WindowMixin:
                     else DEFAULT_MANIFEST)
         self.manifest_path = manifest
         self.cache = ProgramCache(ctx, manifest)
-        self.pipeline = Pipeline(ctx, self.source, cache=self.cache)
+        # tiles stream in on worker threads; each arrival wakes the loop (an arrival is a change)
+        self.pipeline = Pipeline(ctx, self.source, cache=self.cache, streaming=True)
+        self.pipeline.loader.on_arrival = _wake
+        self._arrivals_seen = 0
         self.profiler = FrameProfiler(ctx)
         self.present = ctx.program(vertex_shader=_PRESENT_VS, fragment_shader=_PRESENT_FS)
         self.present_vao = ctx.vertex_array(self.present, [])

@@ -375,3 +375,47 @@ def test_a_saved_shader_shows_within_a_second_and_a_broken_one_shows_its_error(d
                           for text in failed[0]["failed"].values())
     ok = [e for e in report["events"] if e["kind"] == "reload" and not e["failed"]]
     assert ok[-1]["compiled"] == 0, "back to the first text: its program was still cached"
+
+
+# -- streamed tiles --------------------------------------------------------------------------------
+_SLOW_VIEW = '''
+import runpy, sys, time
+from shaderkit.renderer.viewer import app
+
+class Slow:
+    """The scene's real source, each fetch {delay} s slower."""
+    def __init__(self, source): self.source = source
+    def __getattr__(self, name): return getattr(self.source, name)
+    def fetch(self, tile):
+        time.sleep({delay})
+        return self.source.fetch(tile)
+
+build = app.build_scene
+app.build_scene = lambda *a, **k: (lambda s, *rest: (Slow(s), *rest))(*build(*a, **k))
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+'''
+
+
+def test_streamed_tiles_never_stall_a_frame_and_arrivals_redraw_on_demand(display, tmp_path, gl_context):
+    """A source 0.3 s per fetch: after zooming in, frames draw at once while the new tiles load
+    (on demand, each arrival draws a frame) and the last one is complete, as render's."""
+    wrapper = tmp_path / "slow_view.py"
+    wrapper.write_text(_SLOW_VIEW.format(delay=0.3))
+    (tmp_path / "script.json").write_text(json.dumps([{"frame": 1, "scroll": 3}]))
+    report = tmp_path / "report.json"
+    run = subprocess.run([sys.executable, str(wrapper), *_command(
+        "--on-demand", "--quit-after", "8", "--report", str(report), "--script", str(tmp_path / "script.json"),
+        "--screenshot", str(tmp_path / "shot.png"))[1:]], env=_env(display), cwd=tmp_path,
+        capture_output=True, text=True, timeout=90, check=False)
+    if run.returncode != 0 and "cannot open" in run.stderr:
+        unavailable(f"no GL window under Xvfb: {run.stderr.strip()[-300:]}")
+    assert run.returncode == 0, run.stderr
+    doc = json.loads(report.read_text())
+    pending, ms = doc["frame_pending"], doc["frame_ms"]
+    assert pending[0] == 0, "the first frame waits: nothing is loaded to stand in yet"
+    assert pending[1] > 0 and pending[-1] == 0, pending
+    streamed = [m for m, p in zip(ms, pending) if p]
+    assert streamed and max(streamed) < 250, f"frames waited on tiles: {ms} ({pending})"
+    assert doc["frames"] >= 2 + 3, f"on demand, tile arrivals drew frames: {pending}"
+    assert doc["frames"] == len(pending)
