@@ -79,35 +79,50 @@ async def browser(tmp_path):
             await context.close()
 
 
-@pytest.fixture
-def dem_server(austria_dem_path, tmp_path):
-    """``cli.py serve --dem`` on loopback, ephemeral port: its base URL."""
-    log_path = tmp_path / "serve.log"
-    with open(log_path, "w") as log:     # a file, not a pipe: the server never blocks on its log
-        proc = subprocess.Popen(
-            [sys.executable, str(PROJECT_ROOT / "cli.py"), "serve", "--root", str(SHADERS), "--port", "0",
-             "--variants", "defaults", "--dem", str(austria_dem_path)],
-            cwd=PROJECT_ROOT, stdout=log, stderr=subprocess.STDOUT, text=True)
-    url = None
-    deadline = time.monotonic() + 60
-    while url is None and time.monotonic() < deadline and proc.poll() is None:
-        found = re.search(r"(http://[^\s/]+)/", log_path.read_text())
-        url = found and found.group(1)
-        time.sleep(0.05)
-    try:
-        if url is None:
+class DemServer:
+    """``cli.py serve --root ROOT --dem`` on loopback (``port`` 0: ephemeral); ``url``, ``stop()``."""
+
+    def __init__(self, root: Path, dem: Path, log_path: Path, port: int = 0):
+        self.log_path = log_path
+        with open(log_path, "w") as log:     # a file, not a pipe: the server never blocks on its log
+            self.proc = subprocess.Popen(
+                [sys.executable, str(PROJECT_ROOT / "cli.py"), "serve", "--root", str(root), "--port", str(port),
+                 "--variants", "defaults", "--dem", str(dem)],
+                cwd=PROJECT_ROOT, stdout=log, stderr=subprocess.STDOUT, text=True)
+        self.url = None
+        deadline = time.monotonic() + 60
+        while self.url is None and time.monotonic() < deadline and self.proc.poll() is None:
+            found = re.search(r"(http://[^\s/]+)/", log_path.read_text())
+            self.url = found and found.group(1)
+            time.sleep(0.05)
+        if self.url is None:
             text = log_path.read_text()
+            self.stop()
             if "--dem" in text and "unrecognized" in text:
                 _unavailable("`serve --dem` is not there yet: no GET /tiles route (server/tiles.py) to test")
             pytest.fail(f"serve did not start:\n{text}")
-        yield url
-    finally:
-        proc.terminate()
+
+    @property
+    def port(self) -> int:
+        return int(self.url.rsplit(":", 1)[1])
+
+    def stop(self) -> None:
+        self.proc.terminate()
         try:
-            proc.wait(timeout=10)
+            self.proc.wait(timeout=10)
         except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+            self.proc.kill()
+            self.proc.wait()
+
+
+@pytest.fixture
+def dem_server(austria_dem_path, tmp_path):
+    """``cli.py serve --dem`` of the project's shaders: its base URL."""
+    server = DemServer(SHADERS, austria_dem_path, tmp_path / "serve.log")
+    try:
+        yield server.url
+    finally:
+        server.stop()
 
 
 async def load_view(page, url: str) -> list[str]:
@@ -217,10 +232,176 @@ async def test_the_view_page_and_its_modules_are_served_strictly(aiohttp_client)
     csp = resp.headers["Content-Security-Policy"]
     assert "default-src 'none'" in csp and "script-src 'self'" in csp and "connect-src 'self'" in csp
     assert 'type="module" src="view/main.js"' in await resp.text()
-    for name in ("main.js", "camera.js", "tiles.js", "render.js"):
+    for name in ("main.js", "camera.js", "tiles.js", "render.js", "urlstate.js"):
         resp = await client.get(f"/view/{name}")
         assert resp.status == 200 and resp.content_type == "text/javascript", name
         again = await client.get(f"/view/{name}", headers={"If-None-Match": resp.headers["ETag"]})
         assert again.status == 304
     for bad in ("missing.js", "..%2Fkeys.py", "Main.js", "main.js.map", "x.py"):
         assert (await client.get(f"/view/{bad}")).status == 404, bad
+
+
+# -- hot reload, driver reports, URL state -------------------------------------------------------
+TINT = "    out_color.rgb *= vec3(1.0, 0.3, 0.3);   // test: tint the frame red\n"
+BROKEN = "    out_color.rgb *= view_test_undefined_tint;\n"
+
+
+def _insert_before_end_of_main(path: Path, line: str) -> int:
+    """``line`` inserted before the file's last ``}`` (the end of main); returns its 1-based number."""
+    lines = path.read_text().splitlines(keepends=True)
+    end = max(i for i, text in enumerate(lines) if text.startswith("}"))
+    lines.insert(end, line)
+    path.write_text("".join(lines))
+    return end + 1
+
+
+async def _wait(page, expression: str, timeout_ms: float, what: str):
+    from playwright.async_api import TimeoutError as PlaywrightTimeout
+
+    try:
+        await page.wait_for_function(expression, timeout=timeout_ms)
+    except PlaywrightTimeout:
+        state = await page.evaluate("() => [document.body.dataset.state, document.body.dataset.revision,"
+                                    " document.getElementById('message').textContent, window.shaderkitView.events]")
+        pytest.fail(f"{what} not within {timeout_ms / 1000:g} s: {state}")
+
+
+async def _mean_colour(page) -> np.ndarray:
+    return np.asarray(await page.evaluate("() => window.shaderkitView.meanColour()"))
+
+
+async def test_view_hot_reloads_compose_keeps_the_last_good_program_and_reports(
+        austria_dem_path, browser, tmp_path):
+    root = tmp_path / "shaders"
+    shutil.copytree(SHADERS, root, ignore=shutil.ignore_patterns("__pycache__", "*.py"))
+    server = DemServer(root, austria_dem_path, tmp_path / "serve.log")
+    try:
+        page = await browser.new_page()
+        console = await load_view(page, server.url + "/view?client=chromium-reload")
+        revision = int(await page.evaluate("() => document.body.dataset.revision"))
+        before = await _mean_colour(page)
+
+        # a good edit: the frame turns red within ~2 s of the save
+        compose = root / "compose.frag"
+        original = compose.read_text()
+        saved = time.monotonic()
+        _insert_before_end_of_main(compose, TINT)
+        await _wait(page, f"() => Number(document.body.dataset.revision) > {revision}", 10_000, "a new revision")
+        await _wait(page, f"() => {{ const c = window.shaderkitView.meanColour();"
+                          f" return c[1] < {before[1] * 0.6} && c[2] < {before[2] * 0.6}; }}", 10_000, "the red tint")
+        took = time.monotonic() - saved
+        tinted = await _mean_colour(page)
+        print(f"edit -> tinted frame: {took:.2f} s")
+        assert took < 3.0, f"the edit showed after {took:.2f} s"
+        assert abs(tinted[0] - before[0]) < 0.1 * before[0] + 2, (before, tinted)
+        assert await page.evaluate("() => document.body.dataset.state") == "ready"
+        revision = int(await page.evaluate("() => document.body.dataset.revision"))
+        compiled = [r for r in await page.evaluate("() => window.shaderkitView.reports")
+                    if r["revision"] == revision and r["kind"] == "compile"]
+        assert [r["program"] for r in compiled] == ["compose"], compiled   # only the changed identity
+
+        # a broken edit: the mapped error over the canvas, the tinted (last good) frame stays
+        compose.write_text(original)
+        line = _insert_before_end_of_main(compose, BROKEN)
+        await _wait(page, "() => document.body.dataset.state === 'error'", 10_000, "the error overlay")
+        text = await page.text_content("#message")
+        assert await page.is_visible("#message")
+        assert f"compose.frag:{line}" in text, text
+        assert "view_test_undefined_tint" in text, text          # the source line under the location
+        assert "last good" in text, text
+        await page.evaluate("() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)))")
+        kept = await _mean_colour(page)
+        assert np.abs(kept - tinted).max() < 3, (kept, tinted)   # still drawn with the tinted program
+
+        # fixed: the overlay goes, the state is ready again, the untinted frame is back
+        compose.write_text(original)
+        await _wait(page, "() => document.body.dataset.state === 'ready'", 10_000, "ready after the fix")
+        assert await page.is_hidden("#message")
+        await _wait(page, f"() => window.shaderkitView.meanColour()[1] > {before[1] * 0.9}", 10_000, "the untinted frame")
+
+        # driver reports: vendor/renderer, the compile logs, the frame timings (a note on compose)
+        await _wait(page, "() => window.shaderkitView.timings.length >= 3", 10_000, "frame timings")
+        import aiohttp
+
+        async with aiohttp.ClientSession() as http, \
+                http.get(server.url + "/diagnostics?client=chromium-reload") as resp:
+            board = await resp.json()
+        (entry,) = board["clients"]
+        assert entry["vendor"] and entry["renderer"], entry
+        assert "SwiftShader" in entry["renderer"] or "Google" in entry["vendor"], entry
+        notes = [d["message"] for r in entry["reports"] for d in r["diagnostics"] if "frame timings" in d["message"]]
+        assert notes and re.search(r"5 frames, draw \+ gl.finish [\d. ]+ ms", notes[0]), notes
+        assert {r["program"] for r in entry["reports"]} >= {"atmosphere_bg", "tile", "compose"}
+        posted = await page.evaluate("() => window.shaderkitView.reports")
+        assert all(r["status"] == 200 for r in posted), posted
+
+        # a server restart (new epoch, same port): the page reconnects and reloads by itself
+        old_epoch = await page.evaluate("() => document.body.dataset.epoch")
+        port = server.port
+        server.stop()
+        await _wait(page, "() => window.shaderkitView.events === 'reconnecting'", 10_000, "the dropped stream")
+        server = DemServer(root, austria_dem_path, tmp_path / "serve2.log", port=port)
+        await _wait(page, f"() => document.body.dataset.epoch && document.body.dataset.epoch !== '{old_epoch}'",
+                    30_000, "the new server life")
+        _insert_before_end_of_main(compose, TINT)
+        await _wait(page, f"() => window.shaderkitView.meanColour()[1] < {before[1] * 0.6}", 10_000,
+                    "an edit after the restart")
+        assert not [line for line in console if line.startswith(("error", "pageerror"))], console
+        await page.close()
+    finally:
+        server.stop()
+
+
+def _url_decode(query: str) -> dict:
+    import json
+
+    out = subprocess.run([sys.executable, str(PROJECT_ROOT / "cli.py"), "url", "decode", "--json", query],
+                         cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=60, check=False)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+async def test_view_reads_and_keeps_the_url_state(dem_server, browser):
+    encoded = (await asyncio.to_thread(
+        subprocess.run, [sys.executable, str(PROJECT_ROOT / "cli.py"), "url", "encode"],
+        cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=60, check=True)).stdout.strip()
+    config = dict(part.split("=", 1) for part in encoded.split("&"))["config"]
+    query = (f"config={config}&campos=47.068000_12.690000_4200.00&lookat=47.074000_12.695000_3400.00"
+             f"&date=2022-11-14T11%3A45%3A02&quality=0.5")
+    given = _url_decode(query)
+    page = await browser.new_page()
+    console = await load_view(page, dem_server + "/view?" + query)
+    state = await page.evaluate("() => window.shaderkitView.urlState")
+    assert state["config"]["phong_enabled"] == 0 and state["config"]["amb_light"] == [1, 1, 1, 0.5]
+    assert state["ignored"] == [], state        # the default config draws the default variants
+
+    # date -> the sun of the original's suncalc at the camera, in Europe/Vienna wall-clock time
+    from shaderkit.renderer.scene.sun import light_direction, suncalc_angles, utc_seconds
+
+    t = utc_seconds("2022-11-14T11:45:02", "Europe/Vienna")
+    assert state["sun"]["utc"] == "2022-11-14T10:45:02.000Z"
+    az, zenith = suncalc_angles(t, state["sun"]["lat"], state["sun"]["lon"])
+    assert abs(state["sun"]["azimuth"] - float(az)) < 1e-6 and abs(state["sun"]["zenith"] - float(zenith)) < 1e-6
+    np.testing.assert_allclose(state["sun"]["dir"], light_direction(az, zenith), atol=1e-9)
+
+    box = await page.locator("#view").bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    await page.mouse.move(x, y)
+    await page.mouse.down()
+    for step in range(1, 11):
+        await page.mouse.move(x + 8 * step, y + 2 * step)
+        await asyncio.sleep(0.03)
+    await page.mouse.up()
+    await page.wait_for_function("() => (window.shaderkitView.urlState.written || 0) > 0", timeout=5_000)
+    await asyncio.sleep(0.4)                       # the throttled last write
+    url = page.url
+    after = _url_decode(url)
+    assert after["campos"] != given["campos"], (url, given)
+    assert abs(after["campos"]["alt"] - given["campos"]["alt"]) < 1500   # an orbit, not a jump
+    assert after["lookat"] == given["lookat"], (after["lookat"], given["lookat"])   # lat_lon_alt, same point
+    assert re.search(r"lookat=-?\d+\.\d{6}_-?\d+\.\d{6}_-?\d+\.\d{2}(&|$)", url), url
+    assert after["quality"] == 0.5 and after["config"] == given["config"] and after["date"] == given["date"]
+    shown = await page.evaluate("() => window.shaderkitView.camera")
+    assert f"campos={shown['campos']}" in url, (shown, url)
+    assert not [line for line in console if line.startswith(("error", "pageerror"))], console
+    await page.close()

@@ -2,16 +2,27 @@
 // -> tiles (selection, GET tiles/{z}/{x}/{y}.png) -> frames; orbit and zoom with the mouse.
 //
 // document.body.dataset: state = loading | ready (after the first frame with every selected tile
-// drawn) | error (with #message shown); revision = the manifest's; tiles = tiles in that frame.
-// window.shaderkitView: { glError (gl.getError() after the last frame), frames, tiles, camera }.
+// drawn) | error (with #message shown: a fatal error, or the newest revision's shader / build
+// errors while the last good programs stay drawn); revision = the manifest's; tiles = tiles drawn.
+// window.shaderkitView: { glError (gl.getError() after the last frame), frames, tiles, camera,
+//   driver, reports (POST /diagnostics answers), timings, events (SSE state), urlState }.
+//
+// Hot reload: /events (Server-Sent Events) -> manifest.json -> only the programs whose identity
+// (the variant's `program` hash) changed are compiled; all of a revision's good programs are
+// swapped in together, between two frames; a failed one keeps its last good program drawn and its
+// mapped error (POST /diagnostics answers file:line:col and the source line) shown until a good
+// revision. A server restart (new epoch) is found by reconnecting and re-reading the manifest.
 
 import { Camera, add, encodePoint, length, scale, sub, viewFromQuery, worldToLatLonAlt } from "./camera.js";
-import { Renderer } from "./render.js";
+import { Renderer, sharedConfig } from "./render.js";
 import { children, decodeHeights, selectTiles, tileBounds, tileKey } from "./tiles.js";
+import { VARIANT_FIELDS, decodeConfig, decodeDate, lightDirection, suncalcAngles } from "./urlstate.js";
 
 const TARGET = "es300";
 const PROGRAMS = ["atmosphere_bg", "tile", "compose"];
 const MAX_FETCHES = 6;
+const TIMED_FRAMES = 5;          // frames timed (draw + gl.finish) after each revision
+const URL_THROTTLE_MS = 250;
 
 const body = document.body;
 const canvas = document.getElementById("view");
@@ -20,25 +31,56 @@ const query = new URLSearchParams(location.search);
 const client = (query.get("client") || "view-" + Math.random().toString(16).slice(2, 10))
   .replace(/[^\w.:@+\- ]/g, "_").slice(0, 64);
 const exposed = window.shaderkitView = {
-  glError: null, frames: 0, tiles: 0, camera: null, missing: 0,
+  glError: null, frames: 0, tiles: 0, camera: null, missing: 0, driver: null, reports: [], timings: [],
+  events: "connecting", urlState: {},
   readSky: () => renderer.readSky(), terrainShare: () => renderer.terrainShare(),
+  meanColour: () => renderer.meanColour(),
 };
 
-let renderer = null, view = null, failed = false;
+let renderer = null, view = null, fatal = false;
 const texts = new Map();              // blob hash -> text
 const loaded = new Set();             // tile keys with textures
 const missing = new Set();            // tile keys answered 404 / 204
 const pending = new Map();            // tile key -> tile, waiting or in flight
 let inFlight = 0, frameQueued = false, readyOnce = false;
 let revision = 0, epoch = null;
-const programHashes = {};
+const installed = {};                 // program name -> {hash, variant, logs, link, revision} drawn now
+let shaderErrors = "", buildErrors = "";
+let timing = null;                    // {revision, samples: [ms]} while frames are timed
 
-function fail(err) {
-  failed = true;
+function fail(err) {                  // fatal: the page stops drawing
+  fatal = true;
   body.dataset.state = "error";
   message.textContent = String(err && err.message ? err.message : err);
   message.hidden = false;
   console.warn("view:", message.textContent);   // a warning: the page shows it, tests read the state
+}
+
+const blocked = () => fatal || !!shaderErrors || !!buildErrors;
+
+function showErrors() {               // the overlay for shader / build errors (not fatal ones)
+  if (fatal) return;
+  const text = [buildErrors, shaderErrors].filter(Boolean).join("\n\n");
+  if (text) {
+    body.dataset.state = "error";
+    message.textContent = text;
+    message.hidden = false;
+  } else {
+    message.hidden = true;
+    body.dataset.state = readyOnce ? "ready" : "loading";
+    requestFrame();
+  }
+}
+
+// a mapped diagnostic as a compiler prints it (server/build.py render_diagnostic)
+function describe(d) {
+  const out = [`${d.location || (d.injected ? "<" + d.injected + ">" : "?")}: ${d.severity}: ${d.message}`];
+  if (d.source_text !== null && d.source_text !== undefined) {
+    out.push("    " + d.source_text);
+    if (d.column) out.push("    " + d.source_text.slice(0, d.column - 1).replace(/[^\t]/g, " ") + "^");
+  }
+  for (const inc of d.included_from || []) out.push(`    included from ${inc.path}:${inc.line}`);
+  return out.join("\n");
 }
 
 function numberParam(name, fallback, lo, hi) {
@@ -69,16 +111,50 @@ async function blob(hash) {
   return texts.get(hash);
 }
 
-async function report(name, variant, result) {
-  const doc = { client, revision, program: name, variant, target: TARGET };
-  if (Object.keys(result.logs).length || !result.link) doc.logs = result.logs;
-  else doc.log = result.link;
+// POST /diagnostics (same origin): one program's logs; answers the mapped diagnostics or null
+async function post({ kind = "compile", ...doc }) {
+  const driver = exposed.driver || {};
+  const full = { client, target: TARGET, vendor: driver.vendor, renderer: driver.renderer, ...doc };
   try {
     const resp = await fetch("diagnostics", { method: "POST", headers: { "Content-Type": "application/json" },
-                                              body: JSON.stringify(doc) });
-    return resp.ok ? (await resp.json()).diagnostics || [] : [];
+                                              body: JSON.stringify(full), credentials: "same-origin" });
+    const answer = resp.ok ? await resp.json() : null;
+    exposed.reports.push({ program: doc.program, revision: doc.revision, kind,
+                           status: resp.status });
+    return answer ? answer.diagnostics || [] : null;
   } catch (err) {
-    return [];
+    exposed.reports.push({ program: doc.program, revision: doc.revision, kind, status: 0 });
+    return null;
+  }
+}
+
+function logFields(logs, link, extra = "") {   // {logs} per stage, or one program-level {log}
+  if (Object.keys(logs).length) {
+    if (!extra) return { logs };
+    const stage = "fragment" in logs ? "fragment" : Object.keys(logs)[0];
+    return { logs: { ...logs, [stage]: logs[stage].replace(/\n?$/, "\n") + extra } };
+  }
+  return { log: [link, extra].filter(Boolean).join("\n") };
+}
+
+async function reportCompile(name, variant, result, rev) {
+  return post({ revision: rev, program: name, variant, ...logFields(result.logs, result.link) });
+}
+
+let syncing = false, syncAgain = false;
+async function schedule() {          // one sync at a time; a revision during one runs another
+  if (syncing) { syncAgain = true; return; }
+  syncing = true;
+  try {
+    do {
+      syncAgain = false;
+      if (await syncPrograms()) requestFrame();
+    } while (syncAgain);
+  } catch (err) {
+    if (!PROGRAMS.every((n) => renderer.programs[n])) fail(err);
+    else console.warn("view: reload:", err.message || err);   // e.g. the server is restarting
+  } finally {
+    syncing = false;
   }
 }
 
@@ -86,36 +162,75 @@ async function syncPrograms() {
   const resp = await fetch("manifest.json", { cache: "no-store" });
   if (!resp.ok) throw new Error(`GET manifest.json answered ${resp.status}`);
   const doc = await resp.json();
-  if (doc.revision === revision && doc.epoch === epoch) return false;
-  const errors = [];
+  buildErrors = buildErrorText(doc.errors);
+  if (doc.revision === revision && doc.epoch === epoch) { showErrors(); return false; }
+  const newEpoch = doc.epoch !== epoch;
+  const compiled = [];
   for (const name of PROGRAMS) {
     const entry = doc.programs && doc.programs[name];
     if (!entry) throw new Error(`the manifest has no program ${name}`);
     const variant = defaultVariant(entry);
     const target = entry.variants[variant][TARGET];
     if (!target) throw new Error(`program ${name} (${variant}) has no ${TARGET} target`);
-    if (programHashes[name] === target.program && doc.epoch === epoch) continue;
+    if (installed[name] && installed[name].hash === target.program) continue;   // same identity: kept
     const sources = {};
     for (const [stage, hash] of Object.entries(target.stages)) sources[stage] = await blob(hash);
-    revision = doc.revision;
-    const result = renderer.setProgram(name, sources);
-    const mapped = await report(name, variant, result);
-    if (!result.ok) {
-      const where = mapped.filter((d) => d.severity === "error")
-        .map((d) => `${d.location || "?"}: ${d.message}`).join("\n");
-      errors.push(`${name} (${variant}) failed to ${result.link ? "link" : "compile"}:\n` +
-                  (where || result.link || Object.values(result.logs).join("\n")));
-    } else {
-      programHashes[name] = target.program;
-    }
+    compiled.push({ name, variant, hash: target.program, result: renderer.compileProgram(sources) });
+  }
+  // the swap: every good program of this revision at once (no frame runs inside this task)
+  for (const c of compiled) {
+    if (!c.result.ok) continue;
+    renderer.install(c.name, c.result.program);
+    installed[c.name] = { hash: c.hash, variant: c.variant, logs: c.result.logs, link: "", revision: doc.revision };
   }
   revision = doc.revision;
   epoch = doc.epoch;
+  body.dataset.epoch = epoch;
   body.dataset.revision = String(revision);
+  // driver reports: every recompiled program; after a server restart the kept ones again
+  const reports = compiled.map((c) => reportCompile(c.name, c.variant, c.result, revision));
+  if (newEpoch) {
+    for (const name of PROGRAMS) {
+      if (installed[name] && !compiled.some((c) => c.name === name)) {
+        reports.push(reportCompile(name, installed[name].variant, { logs: installed[name].logs, link: "" }, revision));
+      }
+    }
+  }
+  const answers = await Promise.all(reports);
+  const errors = [];
+  compiled.forEach((c, i) => {
+    if (c.result.ok) return;
+    const mapped = (answers[i] || []).filter((d) => d.severity === "error");
+    errors.push(`${c.name} (${c.variant || "default"}) failed to ${c.result.link ? "link" : "compile"} ` +
+                `at revision ${revision}${installed[c.name] ? " (the last good one is drawn)" : ""}:\n` +
+                (mapped.length ? mapped.map(describe).join("\n")
+                  : c.result.link || Object.values(c.result.logs).join("\n")));
+  });
   if (errors.length && !PROGRAMS.every((n) => renderer.programs[n])) throw new Error(errors.join("\n"));
-  if (errors.length) fail(errors.join("\n"));   // an older good program stays drawn
-  else if (failed) { failed = false; message.hidden = true; body.dataset.state = readyOnce ? "ready" : "loading"; }
+  shaderErrors = errors.join("\n\n");   // a still broken program is compiled again: its error stays
+  showErrors();
+  timing = { revision, samples: [] };   // a few timed frames, then the frame report
   return true;
+}
+
+function buildErrorText(errors) {
+  if (!Array.isArray(errors) || !errors.length) return "";
+  return "the server's build failed (the last good revision stays served):\n" + errors.map(describe).join("\n");
+}
+
+// the frame report: the compose program's logs with the frame timings as a note line
+function reportTimings(t) {
+  const c = installed.compose;
+  if (!c) return;
+  const ms = t.samples.slice().sort((a, b) => a - b);
+  const median = ms[ms.length >> 1];
+  const note = `view frame timings at revision ${t.revision}: ${ms.length} frames, draw + gl.finish ` +
+    `${t.samples.map((v) => v.toFixed(1)).join(" ")} ms (median ${median.toFixed(1)} ms), ` +
+    `${canvas.width}x${canvas.height} px, ${exposed.tiles} tiles`;
+  exposed.timings.push({ revision: t.revision, samples: t.samples, median });
+  if (t.revision !== revision) return;          // a newer revision times its own frames
+  post({ revision: t.revision, program: "compose", variant: c.variant, kind: "frames",
+         ...logFields(c.logs, c.link, note) });
 }
 
 // -- tiles --------------------------------------------------------------------------------------
@@ -204,7 +319,13 @@ function frame() {
     for (const t of wanted) if (!pending.has(t.key)) pending.set(t.key, { z: t.z, x: t.x, y: t.y });
     pump();
     const drawable = selected.filter((t) => loaded.has(t.key));
+    const t0 = performance.now();
     const drawn = renderer.draw(cam, drawable);
+    if (timing) {                                  // the few frames after a revision: timed
+      renderer.gl.finish();
+      timing.samples.push(performance.now() - t0);
+      if (timing.samples.length >= TIMED_FRAMES) { reportTimings(timing); timing = null; } else requestFrame();
+    }
     const error = renderer.gl.getError();
     exposed.glError = error;
     exposed.frames++;
@@ -216,15 +337,15 @@ function frame() {
     if (error !== renderer.gl.NO_ERROR) throw new Error(`WebGL error 0x${error.toString(16)} after the frame`);
     // ready: nothing left to fetch, so every selected tile that exists was drawn (and the next
     // selection, with what this one loaded, refines nothing further)
-    if (wanted.length === 0 && pending.size === 0 && !failed) {
+    if (wanted.length === 0 && pending.size === 0 && !fatal) {
       const again = selectTiles(cam, { quality, maxZoom, maxTiles: 512, canRefine }).filter((t) => !outside(t));
       if (again.length === selected.length && again.every((t, i) => tileKey(t) === selected[i].key)) {
         readyOnce = true;
-        body.dataset.state = "ready";
+        if (!blocked()) body.dataset.state = "ready";
       } else {
         requestFrame();
       }
-    } else if (!failed && !readyOnce) {
+    } else if (!blocked() && !readyOnce) {
       body.dataset.state = "loading";
     }
   } catch (err) {
@@ -245,6 +366,7 @@ function orbit(dx, dy) {
   o = [dir[0] * Math.cos(pitch) * dist, dir[1] * Math.cos(pitch) * dist, Math.sin(pitch) * dist];
   view.position = add(view.target, o);
   requestFrame();
+  scheduleUrl();
 }
 
 function zoom(deltaY) {
@@ -253,6 +375,24 @@ function zoom(deltaY) {
   const next = scale(offset, factor);
   if (length(next) > 10 && length(next) < 2e6) view.position = add(view.target, next);
   requestFrame();
+  scheduleUrl();
+}
+
+// -- the address bar: campos / lookat / quality as the view changes (history.replaceState) ------
+let urlTimer = null, urlLast = 0;
+function writeUrl() {
+  urlTimer = null;
+  urlLast = performance.now();
+  const params = new URLSearchParams(location.search);
+  params.set("campos", encodePoint(worldToLatLonAlt(view.position)));
+  params.set("lookat", encodePoint(worldToLatLonAlt(view.target)));
+  params.set("quality", String(quality));         // as QString::number: 2, 0.5
+  history.replaceState(history.state, "", location.pathname + "?" + params.toString() + location.hash);
+  exposed.urlState.written = (exposed.urlState.written || 0) + 1;
+}
+function scheduleUrl() {            // at most one replaceState per URL_THROTTLE_MS, the last one always
+  if (urlTimer !== null) return;
+  urlTimer = setTimeout(writeUrl, Math.max(0, URL_THROTTLE_MS - (performance.now() - urlLast)));
 }
 
 let drag = null;
@@ -286,6 +426,55 @@ async function tileMetadata() {
   if (Array.isArray(meta.bounds_mercator) && meta.bounds_mercator.length === 4) coverage = meta.bounds_mercator;
   return meta;
 }
+// config -> the shared_config UBO (fields that pick a variant or pass the page does not draw are
+// kept at the drawn values and listed in urlState.ignored); date -> sun_light_dir at the camera
+const UINT_NAMES = ["phong_enabled", "wireframe_mode", "normal_mode", "overlay_mode", "overlay_postshading_enabled",
+  "ssao_enabled", "ssao_kernel", "ssao_range_check", "ssao_blur_kernel_size", "height_lines_enabled", "csm_enabled",
+  "overlay_shadowmaps_enabled"];
+async function applyUrlState() {
+  const state = exposed.urlState;
+  let overrides = {};
+  const configText = query.get("config"), dateText = query.get("date");
+  if (configText !== null) {
+    const config = await decodeConfig(configText);
+    const drawn = new DataView(sharedConfig());
+    state.ignored = VARIANT_FIELDS.filter((name) =>
+      config[name] !== drawn.getUint32(112 + 4 * UINT_NAMES.indexOf(name), true));
+    for (const name of VARIANT_FIELDS) delete config[name];
+    overrides = config;
+    state.config = config;
+    if (state.ignored.length) console.info("view: URL config fields not drawn here (default variants):", state.ignored.join(", "));
+  }
+  if (dateText !== null) {
+    const { utcMs, zone } = decodeDate(dateText);
+    const [lat, lon] = worldToLatLonAlt(view.position);
+    const { azimuth, zenith } = suncalcAngles(utcMs / 1000, lat, lon);
+    const dir = lightDirection(azimuth, zenith);
+    overrides.sun_light_dir = [...dir, 0];
+    state.sun = { utc: new Date(utcMs).toISOString(), zone, azimuth, zenith, dir, lat, lon };
+  }
+  renderer.upload("shared_config", sharedConfig(overrides));
+}
+
+// -- /events: revisions, build errors; a dropped stream (server restart) reconnects ------------
+let events = null, retryMs = 500;
+function connect() {
+  const es = events = new EventSource("events?client=" + encodeURIComponent(client));
+  es.addEventListener("open", () => { exposed.events = "open"; retryMs = 500; schedule(); });  // also after a restart
+  es.addEventListener("revision", schedule);
+  es.addEventListener("errors", (e) => {
+    try { buildErrors = buildErrorText(JSON.parse(e.data).errors); } catch (err) { return; }
+    showErrors();
+  });
+  es.addEventListener("error", () => {
+    exposed.events = "reconnecting";
+    if (es.readyState === EventSource.CLOSED && events === es) {   // the browser gave up: so do we, later
+      setTimeout(connect, retryMs);
+      retryMs = Math.min(retryMs * 2, 8000);
+    }
+  });
+}
+
 async function start() {
   body.dataset.state = "loading";
   try {
@@ -293,15 +482,14 @@ async function start() {
     maxZoom = numberParam("maxzoom", 18, 0, 30);
     view = viewFromQuery(query);
     renderer = new Renderer(canvas);
+    exposed.driver = renderer.driver();
+    await applyUrlState();
     await tileMetadata();
     canvas.addEventListener("webglcontextlost", (e) => { e.preventDefault(); fail(new Error("the WebGL context was lost")); });
     await syncPrograms();
-    if (failed) return;
+    if (fatal) return;
     requestFrame();
-    const events = new EventSource("events?client=" + encodeURIComponent(client));
-    events.addEventListener("revision", async () => {
-      try { if (await syncPrograms()) requestFrame(); } catch (err) { fail(err); }
-    });
+    connect();
   } catch (err) {
     fail(err);
   }

@@ -121,8 +121,9 @@ export class Renderer {
   }
 
   // -- programs ---------------------------------------------------------------------------------
-  // sources: {vertex, fragment}; returns {ok, logs: {stage: text}, link}; keeps the last good one
-  setProgram(name, sources) {
+  // sources: {vertex, fragment} -> {ok, logs: {stage: text}, link, program (null unless ok)};
+  // installs nothing: install() swaps it in (all of a revision's programs between two frames)
+  compileProgram(sources) {
     const gl = this.gl, logs = {}, shaders = [];
     let ok = true;
     for (const [stage, type] of [["vertex", gl.VERTEX_SHADER], ["fragment", gl.FRAGMENT_SHADER]]) {
@@ -148,26 +149,44 @@ export class Renderer {
       }
     }
     shaders.forEach((s) => gl.deleteShader(s));
-    if (ok) {
-      for (const [block, binding] of Object.entries(BLOCKS)) {
-        const index = gl.getUniformBlockIndex(program, block);
-        if (index !== gl.INVALID_INDEX) gl.uniformBlockBinding(program, index, binding);
-      }
-      const old = this.programs[name];
-      if (old) gl.deleteProgram(old.program);
-      const loc = (u) => gl.getUniformLocation(program, u);
-      this.programs[name] = { program, loc };
-      gl.useProgram(program);
-      if (name === "tile") {
-        gl.uniform1i(loc("height_texture"), UNIT_HEIGHT);
-        gl.uniform1i(loc("ortho_texture"), UNIT_ORTHO);
-      } else if (name === "compose") {
-        for (const [sampler, unit] of Object.entries(UNIT)) gl.uniform1i(loc(sampler), unit);
-        gl.uniform1i(loc("shadow_readout"), 0);
-      }
-      gl.useProgram(null);
+    return { ok, logs, link, program };
+  }
+
+  // a linked program from compileProgram becomes `name`; the one it replaces is deleted
+  install(name, program) {
+    const gl = this.gl;
+    for (const [block, binding] of Object.entries(BLOCKS)) {
+      const index = gl.getUniformBlockIndex(program, block);
+      if (index !== gl.INVALID_INDEX) gl.uniformBlockBinding(program, index, binding);
     }
-    return { ok, logs, link };
+    const old = this.programs[name];
+    if (old && old.program !== program) gl.deleteProgram(old.program);
+    const loc = (u) => gl.getUniformLocation(program, u);
+    this.programs[name] = { program, loc };
+    gl.useProgram(program);
+    if (name === "tile") {
+      gl.uniform1i(loc("height_texture"), UNIT_HEIGHT);
+      gl.uniform1i(loc("ortho_texture"), UNIT_ORTHO);
+    } else if (name === "compose") {
+      for (const [sampler, unit] of Object.entries(UNIT)) gl.uniform1i(loc(sampler), unit);
+      gl.uniform1i(loc("shadow_readout"), 0);
+    }
+    gl.useProgram(null);
+  }
+
+  // compile and install at once (keeps the last good one on failure)
+  setProgram(name, sources) {
+    const result = this.compileProgram(sources);
+    if (result.ok) this.install(name, result.program);
+    return result;
+  }
+
+  // the driver as WebGL tells it (WEBGL_debug_renderer_info where the browser has it)
+  driver() {
+    const gl = this.gl, info = gl.getExtension("WEBGL_debug_renderer_info");
+    return { vendor: String(info ? gl.getParameter(info.UNMASKED_VENDOR_WEBGL) : gl.getParameter(gl.VENDOR)),
+             renderer: String(info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER)),
+             unmasked: !!info };
   }
 
   // -- targets ----------------------------------------------------------------------------------
@@ -263,6 +282,16 @@ export class Renderer {
     gl.readPixels(0, 0, 1, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
     gl.bindFramebuffer(gl.FRAMEBUFFER, null);
     return Array.from({ length: h }, (_, i) => [px[4 * i], px[4 * i + 1], px[4 * i + 2]]);
+  }
+
+  // the mean [r, g, b] of the canvas as last drawn (preserveDrawingBuffer)
+  meanColour() {
+    const gl = this.gl, [w, h] = this.size, px = new Uint8Array(4 * w * h);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
+    const sum = [0, 0, 0];
+    for (let i = 0; i < px.length; i += 4) { sum[0] += px[i]; sum[1] += px[i + 1]; sum[2] += px[i + 2]; }
+    return sum.map((v) => v / (w * h));
   }
 
   // share of G-buffer pixels holding terrain (position.w > 0)
