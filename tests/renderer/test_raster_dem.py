@@ -373,6 +373,7 @@ def pyramid(austria_dem_path, tmp_path_factory):
     return out, summary
 
 
+@pytest.mark.slow
 def test_pyramid_writes_the_original_layout_and_metadata(pyramid, austria_source):
     from shaderkit.renderer.terrain.heights import read_height_png
     from shaderkit.renderer.terrain.pyramid import read_metadata
@@ -388,6 +389,7 @@ def test_pyramid_writes_the_original_layout_and_metadata(pyramid, austria_source
     assert rgb.shape == (65, 65, 3) and not rgb[..., 2].any()
 
 
+@pytest.mark.slow
 def test_pyramid_is_resumable(pyramid, austria_dem_path):
     from shaderkit.renderer.terrain.pyramid import build_pyramid
 
@@ -415,6 +417,7 @@ def test_tiles_command_summary_and_errors(austria_dem_path, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 def test_render_tiles_matches_render_dem(pyramid, austria_dem_path, gl_context, tmp_path):
     out, _ = pyramid
     images = {}
@@ -427,6 +430,7 @@ def test_render_tiles_matches_render_dem(pyramid, austria_dem_path, gl_context, 
     assert (diff > 2).mean() <= 0.005
 
 
+@pytest.mark.slow
 def test_pyramid_serves_from_nginx_unchanged(pyramid):
     import urllib.request
 

@@ -12,6 +12,8 @@ import pytest
 from .pipeline_support import *  # the embedded pipeline's fixtures
 from .pipeline_support import TOLERANCES, compare, default_camera
 
+pytestmark = pytest.mark.slow   # a deliberately slow tile source: ~10 s
+
 DELAY_S = 0.3      # per fetch: a real wait, as a slow disk or server gives
 FRAME_BUDGET_S = 0.25
 

@@ -30,6 +30,8 @@ from shaderkit.renderer.viewer.script import ScriptPlayer, parse_script
 from shaderkit.renderer.viewer.state import Panel, ViewState, strip_effects
 from tests.conftest import unavailable
 
+pytestmark = pytest.mark.slow   # real windows under Xvfb: ~40 s, not in the fast loop
+
 PROJECT = Path(__file__).resolve().parents[2]
 SIZE = "320x180"
 

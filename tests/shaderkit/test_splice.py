@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -83,6 +84,7 @@ def _whole(unit):
     return fresh.canonical_text, fresh.used_identifiers
 
 
+@pytest.mark.slow
 def test_identity_from_run_pieces_equals_the_whole_text_passes(tmp_path):
     """Every stage text of the project's reachable variants, and texts with comments and
     continuations across lines: the pieces give the whole-text result or decline."""
