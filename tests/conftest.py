@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -53,3 +54,25 @@ def glslang_validator() -> str:
     if path is None:
         unavailable("glslangValidator not found (apt-get install glslang-tools)")
     return path
+
+
+# -- the real terrain data (../shared/data beside the project; never committed) ------------------
+SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+AUSTRIA_DEM = SHARED_DATA / "austria_dem_wgs84.tif"
+ALPINE_TILES = SHARED_DATA / "alpine_tiles"
+
+
+def need_data(path: Path) -> Path:
+    if not path.exists():
+        unavailable(f"real terrain data not available: {path} is absent (../shared/data)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def austria_dem_path() -> Path:   # the name marks the tests `data`
+    return need_data(AUSTRIA_DEM)
+
+
+@pytest.fixture(scope="session")
+def alpine_tiles() -> Path:
+    return need_data(ALPINE_TILES)

@@ -11,28 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import unavailable
+from tests.conftest import ALPINE_TILES, AUSTRIA_DEM, SHARED_DATA, unavailable  # noqa: F401  (data fixtures: tests/conftest.py)
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
-SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
-AUSTRIA_DEM = SHARED_DATA / "austria_dem_wgs84.tif"
-ALPINE_TILES = SHARED_DATA / "alpine_tiles"
-
-
-def _need(path: Path) -> Path:
-    if not path.exists():
-        unavailable(f"real terrain data not available: {path} is absent (../shared/data)")
-    return path
-
-
-@pytest.fixture(scope="session")
-def austria_dem_path() -> Path:
-    return _need(AUSTRIA_DEM)
-
-
-@pytest.fixture(scope="session")
-def alpine_tiles() -> Path:
-    return _need(ALPINE_TILES)
 
 
 @pytest.fixture(scope="session")

@@ -9,58 +9,19 @@ skipped with the reason locally, a failure under CI=true.
 from __future__ import annotations
 
 import asyncio
-import importlib.util
 import json
-import os
 import shutil
 import time
 from pathlib import Path
 
 import pytest
-import pytest_asyncio
 
 from .live_support import rebuild
 
 pytestmark = pytest.mark.asyncio
 
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                  "--disable-gpu-sandbox", "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--no-first-run"]
 LEAF = "lib/leaf.glsl"
 BROKEN_LEAF = "#pragma once\n// leaf\nfloat leaf() { return undeclared_thing; }\n"
-
-
-def _unavailable(reason: str):
-    if os.environ.get("CI") == "true":
-        pytest.fail(f"{reason} (required when CI=true)", pytrace=False)
-    pytest.skip(reason)
-
-
-def chromium_path() -> str | None:
-    for candidate in (shutil.which("chromium"), "/usr/bin/chromium"):
-        if candidate and os.access(candidate, os.X_OK):
-            return candidate
-    return None
-
-
-@pytest_asyncio.fixture
-async def browser(tmp_path):
-    """A fresh headless Chromium (own user-data-dir), closed after the test."""
-    if importlib.util.find_spec("playwright") is None:
-        _unavailable("the playwright Python package is not installed (pip install playwright)")
-    executable = chromium_path()
-    if executable is None:
-        _unavailable("chromium is not installed (apt-get install chromium)")
-    from playwright.async_api import async_playwright
-
-    async with async_playwright() as pw:
-        context = await pw.chromium.launch_persistent_context(
-            str(tmp_path / "chromium-profile"), executable_path=executable, headless=True,
-            args=CHROMIUM_FLAGS)
-        try:
-            yield context
-        finally:
-            await context.close()
 
 
 async def reports_of(http, server, client: str) -> dict:

@@ -19,33 +19,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from shaderkit.server import ServerConfig, ServerConfigError, create_app, keys, start_server
-from tests.conftest import unavailable
 
-SHARED_DATA = Path(__file__).resolve().parents[3] / "shared" / "data"   # ../shared/data
-AUSTRIA_DEM = SHARED_DATA / "austria_dem_wgs84.tif"
-ALPINE_TILES = SHARED_DATA / "alpine_tiles"
 IMMUTABLE = "public, max-age=31536000, immutable"
 # children of TMS 6/34/41 (Austria); their photos are alpine_tiles/quad/{z}_{x}_{y}.jpg
 QUAD = [(7, 68, 82), (7, 68, 83), (7, 69, 82), (7, 69, 83)]
 
 
-# -- data ------------------------------------------------------------------------------------------
-def _need(path: Path) -> Path:
-    if not path.exists():
-        unavailable(f"real terrain data not available: {path} is absent (../shared/data)")
-    return path
-
-
-@pytest.fixture(scope="session")
-def austria_dem_path() -> Path:
-    return _need(AUSTRIA_DEM)
-
-
-@pytest.fixture(scope="session")
-def alpine_tiles() -> Path:
-    return _need(ALPINE_TILES)
-
-
+# -- data (austria_dem_path, alpine_tiles: tests/conftest.py) ---------------------------------
 @pytest.fixture(scope="module")
 def dem_npz(tmp_path_factory) -> Path:
     """A small synthetic lon/lat DEM (10..13 E, 46..48 N) with a nodata hole, as an NPZ."""

@@ -13,7 +13,6 @@ page's decoding is checked against the Python encoding whether or not the route 
 from __future__ import annotations
 
 import asyncio
-import importlib.util
 import io
 import os
 import re
@@ -25,58 +24,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import pytest_asyncio
+
+from tests.conftest import unavailable
 
 pytestmark = [pytest.mark.asyncio, pytest.mark.browser, pytest.mark.slow]
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
-AUSTRIA_DEM = PROJECT_ROOT.parent / "shared" / "data" / "austria_dem_wgs84.tif"
 SHADERS = PROJECT_ROOT / "shaders"
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                  "--disable-gpu-sandbox", "--disable-background-networking", "--disable-component-update",
-                  "--disable-sync", "--no-first-run"]
 VIEWPORT = {"width": 640, "height": 360}
 READY_MS = 180_000
-
-
-def _unavailable(reason: str):
-    if os.environ.get("CI") == "true":
-        pytest.fail(f"{reason} (required when CI=true)", pytrace=False)
-    pytest.skip(reason)
-
-
-def chromium_path() -> str | None:
-    for candidate in (shutil.which("chromium"), "/usr/bin/chromium"):
-        if candidate and os.access(candidate, os.X_OK):
-            return candidate
-    return None
-
-
-@pytest.fixture(scope="session")
-def austria_dem_path() -> Path:    # the name marks the tests `data` (tests/conftest.py)
-    if not AUSTRIA_DEM.exists():
-        _unavailable(f"real terrain data not available: {AUSTRIA_DEM} is absent (../shared/data)")
-    return AUSTRIA_DEM
-
-
-@pytest_asyncio.fixture
-async def browser(tmp_path):
-    """A fresh headless Chromium (own user-data-dir), closed after the test."""
-    if importlib.util.find_spec("playwright") is None:
-        _unavailable("the playwright Python package is not installed (pip install playwright)")
-    executable = chromium_path()
-    if executable is None:
-        _unavailable("chromium is not installed (apt-get install chromium)")
-    from playwright.async_api import async_playwright
-
-    async with async_playwright() as pw:
-        context = await pw.chromium.launch_persistent_context(
-            str(tmp_path / "chromium-profile"), executable_path=executable, headless=True,
-            args=CHROMIUM_FLAGS, viewport=VIEWPORT, device_scale_factor=1)
-        try:
-            yield context
-        finally:
-            await context.close()
 
 
 class DemServer:
@@ -99,7 +55,7 @@ class DemServer:
             text = log_path.read_text()
             self.stop()
             if "--dem" in text and "unrecognized" in text:
-                _unavailable("`serve --dem` is not there yet: no GET /tiles route (server/tiles.py) to test")
+                unavailable("`serve --dem` is not there yet: no GET /tiles route (server/tiles.py) to test")
             pytest.fail(f"serve did not start:\n{text}")
 
     @property
