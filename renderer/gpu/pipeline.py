@@ -27,7 +27,6 @@ once as a 1-pixel scissored warm-up draw before the pass proper.
 
 from __future__ import annotations
 
-import math
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -35,10 +34,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from shaderkit.renderer.scene.camera import Camera
-from shaderkit.renderer.scene.selection import TRIANGLES_PER_TILE, SelectionStats, select_tiles
+from shaderkit.renderer.scene.selection import TRIANGLES_PER_TILE, SelectionStats
 from shaderkit.renderer.scene.settings import RenderSettings
-from shaderkit.renderer.terrain.geo import tile_bounds
-from shaderkit.renderer.terrain.tilesource import fetch_all
 from shaderkit.resources import bundled_manifest
 
 from .gbuffer import Targets
@@ -48,6 +45,7 @@ from .program_cache import ProgramCache
 from .shadowing import HeightmapBuilder, cascades_needed
 from .shadows import CASCADE_PLANES, shadow_config
 from .ssao import SsaoPasses
+from .tile_choice import TileChoice, same_zoom_neighbours
 from .uniforms import SHARED_CONFIG, UniformBuffers
 
 DEFAULT_MANIFEST = str(bundled_manifest())
@@ -92,7 +90,7 @@ class Frame:
     albedo_kinds: frozenset = frozenset()
 
 
-class Pipeline:
+class Pipeline(TileChoice):
     def __init__(self, ctx, source, *, manifest=DEFAULT_MANIFEST, cache: ProgramCache | None = None,
                  profile: bool = False, tile_cache: int = 512, fetch_workers: int = 4,
                  streaming: bool = False):
@@ -151,122 +149,6 @@ class Pipeline:
         if settings.csm and not settings.raymarch_shadows:
             handles["shadowmap"] = get("shadowmap")
         return handles
-
-    # -- tiles ---------------------------------------------------------------------------------
-    def _selected(self, camera: Camera, settings: RenderSettings):
-        sort = "sw_corner" if settings.sort == "off" else settings.sort
-        selection = select_tiles(camera, quality=settings.quality, source=self.source, sort=sort,
-                                 max_tiles=settings.max_tiles)
-        ids = list(selection.tiles)
-        if settings.sort == "off":  # the unsorted baseline: a seeded random order
-            np.random.default_rng(0).shuffle(ids)
-        return selection, ids
-
-    def select(self, camera: Camera, settings: RenderSettings):
-        selection, ids = self._selected(camera, settings)
-        fetched = fetch_all(self.source, ids, workers=self.fetch_workers)
-        if getattr(self.source, "coverage", None) is None and any(d.empty for d in fetched.values()):
-            ids, fetched = self._fall_back(ids, fetched, camera)
-        return selection, [fetched[t] for t in ids if not fetched[t].empty]
-
-    def select_streaming(self, camera: Camera, settings: RenderSettings):
-        """The streaming frame's tiles, with no I/O: ``(selection, tiles, known, missing)``.
-        The selected tiles are asked of the loader; one not loaded yet is stood in for by its
-        nearest loaded ancestor (drawn once; where loaded children overlap it, the depth test
-        decides).  ``missing``: tiles this frame lacks (0: the blocking frame's tiles, in its order)."""
-        from shaderkit.renderer.terrain.geo import TileId
-
-        loader = self.loader
-        loader.raise_error()
-        selection, ids = self._selected(camera, settings)
-        ids = [TileId(*t) for t in ids]
-        loader.request(ids)
-        complete_coverage = getattr(self.source, "coverage", None) is not None
-        drawn, known, seen = [], {}, set()
-        missing = 0
-
-        def use(tile, entry):
-            if tile not in seen:
-                seen.add(tile)
-                drawn.append(entry[0])
-                known.update(entry[1])
-
-        def stand_in(tile):  # the nearest loaded, non-empty ancestor (the first unknown one asked for)
-            asked = False
-            while tile.z > 0:
-                tile = tile.parent()
-                entry = loader.get(tile)
-                if entry is None and not asked and not complete_coverage:
-                    loader.add(tile)
-                    asked = True
-                if entry is not None and not entry[0].empty:
-                    return tile, entry
-            return None
-
-        empties = {}
-        for tile in ids:
-            entry = loader.get(tile)
-            if entry is not None and not entry[0].empty:
-                use(tile, entry)
-                continue
-            if entry is not None and complete_coverage:
-                continue  # an empty tile of a DEM: no data there (as the blocking frame)
-            if entry is None:
-                missing += 1
-                found = stand_in(tile) if tile.z > 0 else None
-            else:  # an empty tile of a folder or server: the nearest ancestor with data (_fall_back)
-                found = stand_in(tile)
-                empties[tile] = entry[0]
-                if any(loader.get(a) is None for a in _ancestors(tile, found and found[0])):
-                    missing += 1   # an ancestor between is not loaded yet
-            if found is not None:
-                use(*found)
-        if empties and not missing:  # complete: the blocking frame's fall-back, from memory
-            fetched = {t: loader.get(t)[0] for t in ids}
-            for tile in empties:
-                a = tile
-                while a.z > 0:
-                    a = a.parent()
-                    entry = loader.get(a)
-                    if entry is None:
-                        break
-                    fetched[a] = entry[0]
-            order, _ = self._fall_back(ids, fetched, camera)
-            drawn, known = [], {}
-            for tile in order:
-                entry = loader.get(tile)
-                drawn.append(entry[0])
-                known.update(entry[1])
-        return selection, drawn, known, missing
-
-    def _fall_back(self, ids, fetched, camera):
-        """Tile folders and servers may lack zooms: draw the nearest ancestor that exists instead
-        of a hole, and none of its descendants (as the original does while children load).
-        Sources that declare a coverage (DEMs) are complete: an empty tile there has no data."""
-        def fetch(tile):
-            if tile not in fetched:
-                fetched[tile] = self.source.fetch(tile)
-            return fetched[tile]
-
-        def under(tile, ancestor):
-            shift = tile.z - ancestor.z
-            return shift > 0 and (tile.x >> shift, tile.y >> shift) == (ancestor.x, ancestor.y)
-
-        drawn = {t for t in ids if not fetched[t].empty}
-        for tile in (t for t in ids if fetched[t].empty):
-            if any(under(tile, d) for d in drawn):
-                continue  # an ancestor already stands in
-            ancestor = tile
-            while ancestor.z > 0 and fetch(ancestor).empty:
-                ancestor = ancestor.parent()
-            if not fetch(ancestor).empty:  # else no data anywhere above: a true hole
-                drawn = {t for t in drawn if not under(t, ancestor)} | {ancestor}
-        eye = camera.position
-
-        def sw_distance(tile):
-            b = tile_bounds(tile)
-            return math.hypot(b.xmin - eye[0], b.ymin - eye[1])
-        return sorted(drawn, key=sw_distance), fetched
 
     # -- timing --------------------------------------------------------------------------------
     @contextmanager
@@ -348,7 +230,7 @@ class Pipeline:
             kinds = frozenset(self.textures.get(data, known)[2] for data in tiles)
             if self.loader is not None and not stream:  # what the waiting frame fetched: loaded
                 for data in tiles:
-                    self.loader.put(data, {n: known[n] for n in _neighbours(data.tile) if n in known})
+                    self.loader.put(data, {n: known[n] for n in same_zoom_neighbours(data.tile) if n in known})
         stats.uploads = self.textures.uploads - uploads
         stats.selection = selection.stats
         stats.tiles = len(tiles)
@@ -506,18 +388,3 @@ class Pipeline:
         if self._owns_cache:
             self.cache.release()
 
-
-def _ancestors(tile, ancestor=None):
-    """The tiles strictly between ``tile`` and its ``ancestor`` (None: every ancestor, the root too)."""
-    out = []
-    stop = -1 if ancestor is None else ancestor.z
-    while tile.z > 0 and tile.z - 1 > stop:
-        tile = tile.parent()
-        out.append(tile)
-    return out
-
-
-def _neighbours(tile):
-    from shaderkit.renderer.terrain.apron import neighbour_ids
-
-    return [n for n in neighbour_ids(tile).values() if n is not None]
