@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 from shaderkit.build import select_keys
 from shaderkit.bundle import bundle_document, variant_name
+from shaderkit.matrix import Matrix
+from shaderkit.matrix_bundle import matrix_document
 from shaderkit.errors import IncludeNotFoundError, ShaderkitError, ShaderSourceError, Site
 from shaderkit.preprocess import Preprocessor
 from shaderkit.programs import Manifest, ManifestError, parse_manifest
@@ -39,6 +41,7 @@ class BuildResult:
     errors: list[dict] = field(default_factory=list)
     has_manifest: bool = True
     seconds: float = 0.0
+    residuals: dict | None = None         # variants "all": the matrix bundle's "residuals"
 
     @property
     def ok(self) -> bool:
@@ -55,6 +58,8 @@ class SnapshotBuilder:
         self.resolver: VariantResolver | None = None
         self.clean: dict[int, Unit] = {}    # texts without a live #error (the unit kept: ids stay unique)
         self.last: Snapshot | None = None     # the snapshot the memos are valid for
+        self.matrix: Matrix | None = None     # variants "all": residuals and key tables
+        self.matrix_source: bytes | None = None   # the programs.toml the matrix was made for
 
     def build(self, snap: Snapshot) -> BuildResult:
         start = time.perf_counter()
@@ -68,10 +73,10 @@ class SnapshotBuilder:
             self.clean = {k: u for k, u in self.clean.items() if not changed & u.files.keys()}
         self.cache.set_loader(MemoryLoader(snap.absolute()))
         old_scans = {path: self.cache.invalidate(path) for path in changed}
+        edits = {}
         if self.resolver is not None:
             # code-only edits keep the variant trees and splice the new lines into each text
             axes = self.resolver.manifest.axes
-            edits = {}
             for path, old in old_scans.items():
                 try:
                     if old is not None and code_only_edit(old, self.cache.get(path), axes):
@@ -90,6 +95,8 @@ class SnapshotBuilder:
         if self.resolver is None:
             self.resolver = VariantResolver(manifest, Preprocessor([snap.root], cache=self.cache))
         self.resolver.manifest = manifest   # memos are keyed by file and values, not program
+        if self.variants == "all":
+            return self._build_matrix(snap, manifest, changed)
         builds, errors, seen = {}, [], set()
         for program in manifest.programs.values():
             try:
@@ -110,6 +117,24 @@ class SnapshotBuilder:
             return BuildResult(snap, None, errors=errors)
         programs, blobs = bundle_document(builds, manifest)
         return BuildResult(snap, programs, sorted(manifest.targets), blobs)
+
+    def _build_matrix(self, snap: Snapshot, manifest: Manifest, changed: set) -> BuildResult:
+        """``--variants all``: the matrix bundle's manifest (one residual per stage and target,
+        a variant table), kept across edits: a code-only edit re-hashes texts, walks no key."""
+        text = snap.files[self.manifest_rel]
+        if self.matrix is None or self.matrix_source != text:
+            self.matrix, self.matrix_source = Matrix(self.resolver), text
+        else:
+            self.matrix.invalidate(changed)
+        try:
+            doc, units = matrix_document(self.matrix, sorted(manifest.targets))
+        except ShaderkitError as err:
+            return BuildResult(snap, None, errors=[error_dict(err, snap)])
+        errors = matrix_error_directives(self.matrix, doc, snap, self.max_errors)
+        if errors:
+            return BuildResult(snap, None, errors=errors)
+        return BuildResult(snap, doc["programs"], list(doc["targets"]), units,
+                           residuals=doc["residuals"])
 
     def _manifest(self, snap: Snapshot, path: str) -> Manifest:
         try:
@@ -156,16 +181,50 @@ class _Failed(Exception):
     pass
 
 
+def matrix_error_directives(matrix: Matrix, doc: dict, snap: Snapshot, limit: int) -> list[dict]:
+    """A ``#error`` some variant of the matrix keeps: a build error at the directive, naming
+    the first such variant (residuals without an ``#error`` line cost nothing here)."""
+    errors, seen = [], set()
+    for name, entry in doc["programs"].items():
+        program = matrix.manifest.programs[name]
+        for target in entry["targets"]:
+            for stage in sorted(program.stages):
+                part = matrix.stage(program, stage, target)
+                res = part.residual
+                if res is None or not any(res.piece_errors):
+                    continue
+                for values in matrix.keys(program):
+                    lines = res.error_lines(res.text_id(values))
+                    if not lines:
+                        continue
+                    d = error_directive(part.unit, snap, at_line=lines[0], program=name,
+                                        variant=variant_name(values), target=target, stage=stage)
+                    if d is not None and (d["location"], d["message"]) not in seen:
+                        seen.add((d["location"], d["message"]))
+                        errors.append(d)
+                    break
+                if len(errors) >= limit:
+                    return errors
+    return errors
+
+
 _ERROR_DIRECTIVE = re.compile(r"^[ \t]*#[ \t]*error\b[ \t]*(.*)$", re.M)
 
 
-def error_directive(unit: Unit, snap: Snapshot, **context) -> dict | None:
+def error_directive(unit: Unit, snap: Snapshot, at_line: int | None = None, **context) -> dict | None:
     """A ``#error`` the preprocessor kept (it keeps live branches only): every driver
-    rejects the stage, so it is a build error at the directive, not a good revision."""
-    m = _ERROR_DIRECTIVE.search(unit.text)
-    if m is None:
-        return None
-    out_line = unit.text.count("\n", 0, m.start()) + 1
+    rejects the stage, so it is a build error at the directive, not a good revision.
+    ``at_line``: the text's line of the directive (a residual keeps dead ones too)."""
+    if at_line is None:
+        m = _ERROR_DIRECTIVE.search(unit.text)
+        if m is None:
+            return None
+        out_line = unit.text.count("\n", 0, m.start()) + 1
+    else:
+        out_line = at_line
+        m = _ERROR_DIRECTIVE.match(unit.text.split("\n")[at_line - 1])
+        if m is None:
+            return None
     origin = unit.origin(out_line)
     path = rel_path(origin.path, snap.root) if origin is not None and origin.path else None
     line = origin.line if origin is not None and origin.path else None

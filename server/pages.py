@@ -11,6 +11,8 @@ import time
 from aiohttp import web
 
 from . import keys
+from shaderkit.bundle import program_targets
+
 from .build import render_diagnostic
 from .http import etag_matches, fail, not_modified
 
@@ -24,8 +26,8 @@ async def status_page(request: web.Request) -> web.StreamResponse:
     store, reloader = app[keys.store], app[keys.reloader]
     cur = store.current
     programs = [{"name": name, "stages": entry["stages"], "axes": list(entry["axes"]),
-                 "variants": len(entry["variants"]),
-                 "targets": sorted({t for v in entry["variants"].values() for t in v})}
+                 "variants": max(program_targets(entry).values(), default=0),
+                 "targets": list(program_targets(entry))}
                 for name, entry in sorted(cur.programs.items())]
     html = app[keys.templates].get_template("status.html.j2").render(
         revision=cur, epoch=store.epoch, programs=programs, root=cur.snapshot.root or app[keys.config].root,
@@ -45,8 +47,8 @@ async def live_page(request: web.Request) -> web.StreamResponse:
     html = request.app[keys.templates].get_template("live.html.j2").render(epoch=request.app[keys.store].epoch)
     return web.Response(text=html, content_type="text/html", headers={
         "Cache-Control": "no-store",
-        "Content-Security-Policy": "default-src 'none'; style-src 'unsafe-inline'; "
-                                   "script-src 'unsafe-inline'; connect-src 'self'"})
+        "Content-Security-Policy": "default-src 'none'; style-src 'unsafe-inline'; "   # 'self': /view/variants.js
+                                   "script-src 'self' 'unsafe-inline'; connect-src 'self'"})
 
 
 # -- the WebGL2 renderer (/view) ----------------------------------------------------------------

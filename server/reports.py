@@ -16,6 +16,7 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass, replace
 
+from shaderkit.bundle import program_targets, variant_entry
 from shaderkit.diagnostics import parse_log, remap
 
 from .build import diagnostic_dict, rel_path, render_diagnostic
@@ -87,13 +88,16 @@ def map_for_revision(body, rev: Revision, fallback_client: str) -> dict:
         raise BadReport(400, f"revision {number} has no program {program!r} "
                              f"(programs: {', '.join(sorted(rev.programs)) or 'none'})")
     variant = _variant(body, entry, program)
-    targets = entry["variants"][variant]
+    targets = program_targets(entry)
     target = _text(body, "target", 32)
     if target is None and len(targets) == 1:
         target = next(iter(targets))
     if target not in targets:
         raise BadReport(400, f"'target' must be one of {sorted(targets)}")
-    stages = targets[target]["stages"]
+    found = variant_entry(entry, variant, target)
+    if found is None:
+        raise BadReport(400, f"program {program} has no variant {variant!r} at {target} at this revision")
+    stages = found["stages"]   # a matrix revision's are residuals: their origin maps hold for every variant
     logs = _logs(body, stages)
     fmt = _text(body, "format", 32)
     diags, total = [], 0
@@ -129,7 +133,7 @@ def _variant(body: dict, entry: dict, program: str) -> str:
                 raise BadReport(400, f"'defines.{name}' must be an integer")
             values[name] = value
         variant = ",".join(f"{k}={v}" for k, v in sorted(values.items()))
-    if variant not in entry["variants"]:
+    if not any(variant_entry(entry, variant, t) for t in program_targets(entry)):
         raise BadReport(400, f"program {program} has no variant {variant!r} at this revision")
     return variant
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Mapping
 
-from shaderkit.bundle import manifest_bytes, manifest_document
+from shaderkit.bundle import MATRIX_FORMAT, manifest_bytes, manifest_document
 from shaderkit.unit import Unit
 
 from .build import BuildResult
@@ -37,11 +37,19 @@ class Revision:
     blobs: Mapping[str, Unit]    # canonical hash -> the unit whose text is served
     has_manifest: bool = True
     created: float = field(default_factory=time.time)
+    residuals: Mapping | None = None   # a matrix revision (--variants all): its residuals' define lines
+
+    @property
+    def is_matrix(self) -> bool:
+        return self.residuals is not None
 
     def document(self, epoch: str, errors: list) -> dict:
-        return manifest_document(self.programs, self.targets, revision=self.number, epoch=epoch,
-                                 published=self.published, files=dict(self.snapshot.digests),
-                                 errors=errors)
+        extra = dict(revision=self.number, epoch=epoch, published=self.published,
+                     files=dict(self.snapshot.digests), errors=errors)
+        if self.is_matrix:
+            return {"format": MATRIX_FORMAT, "targets": list(self.targets), "programs": dict(self.programs),
+                    "residuals": dict(self.residuals), **extra}
+        return manifest_document(self.programs, self.targets, **extra)
 
     @property
     def published(self) -> str | None:
@@ -106,7 +114,8 @@ class RevisionStore:
         old = self.current.blobs
         blobs = {h: old.get(h, unit) for h, unit in result.blobs.items()}
         rev = Revision(self.current.number + 1, result.snapshot, _frozen(result.programs),
-                       tuple(result.targets), MappingProxyType(blobs), result.has_manifest)
+                       tuple(result.targets), MappingProxyType(blobs), result.has_manifest,
+                       residuals=None if result.residuals is None else _frozen(result.residuals))
         self.current = rev
         self.history[rev.number] = rev
         while len(self.history) > self.keep:

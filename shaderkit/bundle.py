@@ -210,6 +210,49 @@ def variants(doc: Mapping, target: str):
                 yield name, variant, targets[target]
 
 
+def program_targets(entry: Mapping) -> dict[str, int]:
+    """{target: number of variants} of one program entry, in either format."""
+    if "targets" in entry and "variants" not in entry:      # a matrix bundle's entry
+        return {t: len(v["variants"]) for t, v in sorted(entry["targets"].items())}
+    counts: dict[str, int] = {}
+    for per_target in entry.get("variants", {}).values():
+        for t in per_target:
+            counts[t] = counts.get(t, 0) + 1
+    return dict(sorted(counts.items()))
+
+
+def variant_entry(entry: Mapping, variant: str, target: str) -> dict | None:
+    """{"program": hash, "stages": {stage: text hash}} of a named variant at ``target``, in
+    either format (a matrix entry's texts are residuals: ``matrix_bundle.variant_text``);
+    None when the entry has no such variant there."""
+    if "targets" in entry and "variants" not in entry:
+        at = entry["targets"].get(target)
+        if at is None:
+            return None
+        try:
+            values = parse_variant_name(variant)
+        except BundleError:
+            return None
+        axes, order = entry["axes"], entry["order"]
+        if sorted(values) != order or any(values[a] not in axes[a]["values"] for a in order):
+            return None
+        index = at["variants"].get(variant_code(order, axes, values))
+        return None if index is None else {"program": at["programs"][index], "stages": dict(at["stages"])}
+    return entry.get("variants", {}).get(variant, {}).get(target)
+
+
+def variant_code(order, axes: Mapping, values: Mapping) -> str:
+    """A matrix bundle's code of ``values`` (axis -> value); ``axes``: the entry's "axes"
+    object (the rule: ``shaderkit.matrix_bundle``'s docstring)."""
+    try:
+        indices = [list(axes[a]["values"]).index(values[a]) for a in order]
+    except (KeyError, ValueError):
+        raise BundleError(f"no variant {dict(values)} of axes {list(order)}", "variant") from None
+    if all(len(axes[a]["values"]) <= _DIGITS for a in order):
+        return "".join("0123456789abcdefghijklmnopqrstuvwxyz"[i] for i in indices)
+    return ".".join(map(str, indices))
+
+
 def text_hashes(doc: Mapping, targets=None) -> set[str]:
     """Every text hash the manifest names (at ``targets`` only, when given)."""
     out = set()

@@ -42,6 +42,46 @@ class Matrix:
         self.stages: dict[tuple, StageResidual] = {}      # (path, target, program axes) -> residual
         self._by_seen: dict[tuple, StageResidual] = {}    # (path, target, seen axes) -> residual
         self.fallbacks = 0                                # keys resolved by the resolver
+        self._previous: dict[tuple, Residual] = {}        # before a code-only edit: see invalidate
+        self.adopted = 0                                  # residuals that kept their keys' texts
+        self._keys: dict[str, tuple] = {}                 # program -> (axes, its full matrix)
+        self._codes: dict[str, tuple] = {}                # program -> (keys, their codes)
+
+    def keys(self, program: Program) -> list[dict]:
+        """The full matrix of ``program`` (constraints applied), kept: a Matrix serves one
+        manifest (a changed manifest needs a new Matrix)."""
+        axes = tuple((a.name, tuple(a.values), a.default) for a in program.axes)
+        hit = self._keys.get(program.name)
+        if hit is None or hit[0] != axes:
+            hit = self._keys[program.name] = (axes, matrix_keys(self.resolver, program))
+        return hit[1]
+
+    def codes(self, program: Program, order, axes) -> list[str]:
+        """The matrix bundle's variant codes of ``keys(program)``, kept with them."""
+        from .bundle import variant_code
+
+        keys = self.keys(program)
+        hit = self._codes.get(program.name)
+        if hit is None or hit[0] is not keys:
+            hit = self._codes[program.name] = (keys, [variant_code(order, axes, v) for v in keys])
+        return hit[1]
+
+    def invalidate(self, paths: set[str]) -> None:
+        """Forget the residuals that read ``paths`` (or looked one up and missed it).  The
+        residual made next adopts the old one's per-key texts where the edit leaves every
+        walk alike (``Residual.adopt``: code-only edits, a #define nothing tests) instead of
+        walking every key again.  The caller has invalidated the preprocessor's sources; the
+        key lists stay (the manifest decides them)."""
+        if not paths:
+            return
+        for table in (self.stages, self._by_seen):
+            for key, part in list(table.items()):
+                unit = part.unit
+                deps = None if unit is None else unit.files.keys() | set(unit.probes)
+                if deps is None or not paths.isdisjoint(deps):
+                    del table[key]
+                    if table is self._by_seen and part.residual is not None:
+                        self._previous[key] = part.residual
 
     def stage(self, program: Program, stage: str, target: str) -> StageResidual:
         path = self.manifest.stage_path(program, stage)
@@ -73,6 +113,9 @@ class Matrix:
             made = StageResidual(unit, Residual(unit, seen, sizes))
         except (Undecidable, ShaderkitError) as err:
             made = StageResidual(unit, None, str(err))
+        previous = self._previous.pop((path, target, seen), None)
+        if previous is not None and made.residual is not None and made.residual.adopt(previous):
+            self.adopted += 1
         self._by_seen[(path, target, seen)] = made
         return made
 
@@ -152,7 +195,7 @@ def analyse_matrix(matrix: Matrix, program: Program, targets=None, tick=None) ->
     definition give (counts, effective and dead axes), plus the reachable keys' figures."""
     resolver = matrix.resolver
     targets = list(targets or resolver.manifest.targets)
-    keys = matrix_keys(resolver, program)
+    keys = matrix.keys(program)
     reach = [k.defines for k in resolver.reachable_keys(program)]
     names = [a.name for a in program.axes]
     rows = [tuple(v[n] for n in names) for v in keys]

@@ -29,22 +29,9 @@ import os
 from collections.abc import Mapping
 
 from .atomic_dir import write_tree
-from .bundle import MANIFEST, MATRIX_FORMAT, BundleError, blob_path, manifest_bytes, origin_bytes, origin_path
+from .bundle import (MANIFEST, MATRIX_FORMAT, BundleError, blob_path, manifest_bytes, origin_bytes,
+                     origin_path, variant_code)
 from .errors import ShaderkitError
-
-_DIGITS = "0123456789abcdefghijklmnopqrstuvwxyz"
-
-
-def variant_code(order, axes: Mapping, values: Mapping) -> str:
-    """The table's code of ``values`` (axis -> value); ``axes``: the manifest's "axes" object."""
-    try:
-        indices = [list(axes[a]["values"]).index(values[a]) for a in order]
-    except (KeyError, ValueError):
-        raise BundleError(f"no variant {dict(values)} of axes {list(order)}", "variant") from None
-    if all(len(axes[a]["values"]) <= len(_DIGITS) for a in order):
-        return "".join(_DIGITS[i] for i in indices)
-    return ".".join(map(str, indices))
-
 
 def variant_text(text: str, defines: Mapping, values: Mapping) -> str:
     """The residual ``text`` with each of its define lines set to ``values``: what a driver gets."""
@@ -68,16 +55,14 @@ def matrix_variant(doc: Mapping, program: str, target: str, values: Mapping) -> 
 # -- writing ------------------------------------------------------------------------------------
 def matrix_document(matrix, targets, tick=None) -> tuple[dict, dict]:
     """(manifest.json, {hash: residual Unit}) of every program's full matrix at ``targets``."""
-    from .matrix import matrix_keys
-
     manifest = matrix.manifest
     programs, residuals, units = {}, {}, {}
     for name in sorted(manifest.programs):
         prog = manifest.programs[name]
         axes = {a.name: {"values": list(a.values), "default": a.default} for a in prog.axes}
         order = sorted(axes)
-        keys = matrix_keys(matrix.resolver, prog)
-        codes = [variant_code(order, axes, v) for v in keys]
+        keys = matrix.keys(prog)
+        codes = matrix.codes(prog, order, axes)
         per_target = {}
         for target in targets:
             stages = {}

@@ -82,9 +82,12 @@ class Residual:
         self.axes = tuple(axes)                       # the define block, in order
         self.sizes = sizes or {}                      # axis -> how many values it has
         self.define_lines = {a: unit.define_lines[a] for a in self.axes}
+        # one piece per segment of the tree (not shared when equal): a code-only edit then
+        # changes piece texts but no piece number, and ``adopt`` can keep every key's text
         self.pieces: list[str] = []                   # canonical piece texts ("" dropped later)
         self.piece_axes: list[frozenset] = []         # axes each piece uses in code
-        self._piece_ids: dict[str, int] = {}
+        self.piece_errors: list[tuple] = []           # residual lines (1-based) of its #error lines
+        self.shape: tuple = ()                        # the tree without its code: see ``adopt``
         self.bodies: dict[tuple, int] = {}            # selected pieces -> body id
         self.body_axes: list[tuple] = []              # body id -> axes its code uses
         self.texts: dict[tuple, int] = {}             # (body id, used axis values) -> text id
@@ -97,15 +100,11 @@ class Residual:
         self._parse()
 
     # -- building ------------------------------------------------------------------------
-    def _piece(self, text: str, axes: frozenset = frozenset()) -> int:
-        canon = canonical_piece(text)
-        key = (canon, axes)
-        hit = self._piece_ids.get(key)
-        if hit is None:
-            hit = self._piece_ids[key] = len(self.pieces)
-            self.pieces.append(canon)
-            self.piece_axes.append(axes)
-        return hit
+    def _piece(self, text: str, axes: frozenset = frozenset(), errors: tuple = ()) -> int:
+        self.pieces.append(canonical_piece(text))
+        self.piece_axes.append(axes)
+        self.piece_errors.append(errors)
+        return len(self.pieces) - 1
 
     def _parse(self) -> None:
         unit = self.unit
@@ -119,6 +118,7 @@ class Residual:
         nodes = top
         seg_lines: list[str] = []
         seg_ops: list = []
+        seg_errors: list[int] = []
         defined_at: dict[str, list] = {}              # name -> bodies of its #define/#undef sites
         conditions: list[tuple[_Group, set]] = []
         prev_in_comment = False
@@ -129,9 +129,10 @@ class Residual:
                 code = _COMMENTS.sub(" ", text)
                 # as Unit.used_identifiers: a pasted name can be any axis
                 used = axes if "##" in code else frozenset(_IDENT.findall(code)) & axes
-                nodes.append(_Seg(self._piece(text, used), tuple(seg_ops)))
+                nodes.append(_Seg(self._piece(text, used, tuple(seg_errors)), tuple(seg_ops)))
             seg_lines.clear()
             seg_ops.clear()
+            seg_errors.clear()
 
         for it in scan.items:
             if isinstance(it, CodeSpan):
@@ -169,6 +170,8 @@ class Residual:
                 close()
                 nodes.append(_Seg(-1 - self.axes.index(axis_at[it.line]), ()))
                 continue
+            if it.name == "error":
+                seg_errors.append(it.line + 1)
             if it.name in ("define", "undef"):
                 if it.name == "define":
                     macro = parse_define(it.rest, site)
@@ -199,6 +202,7 @@ class Residual:
         tracked = {n for _, names in conditions for n in names} | axes | {
             n for n, sites in defined_at.items() if len(sites) > 1}
         self._prune(top, tracked)
+        self.shape = self._shape(top)
         read = {n for g, _ in conditions for n in g.reads}
         self.seen = tuple(a for a in self.axes if a in read or any(a in u for u in self.piece_axes))
         self.chunks = self._chunks(top)
@@ -215,6 +219,18 @@ class Residual:
                     self._prune(sub, tracked)
                     names |= _op_names(sub)
                 node.reads = tuple(sorted(names))
+
+    def _shape(self, nodes: list) -> tuple:
+        """What a walk depends on: the tree, its conditions, the ops of the names that can
+        matter and the axes each piece uses -- not the pieces' code (see ``adopt``)."""
+        out = []
+        for node in nodes:
+            if isinstance(node, _Seg):
+                out.append((self.piece_axes[node.piece] if node.piece >= 0 else node.piece,
+                            tuple((n, m and (m.params, m.body)) for n, m, _ in node.ops)))
+            else:
+                out.append(tuple((d.name, d.rest, self._shape(sub)) for d, _, sub in node.branches))
+        return tuple(out)
 
     def _chunks(self, top: list) -> list:
         """Top-level nodes in runs whose reads span at most CHUNK_VALUES assignments."""
@@ -345,6 +361,28 @@ class Residual:
         if value is None:
             raise Undecidable(f"{site}: #{d.name}{d.rest} depends on a macro no key sets")
         return bool(value)
+
+    def adopt(self, old: "Residual") -> bool:
+        """Take over ``old``'s per-key texts when this residual is ``old`` after an edit that
+        leaves every walk alike (the same tree and conditions, the same ops of the names that
+        can matter, the same axes per piece: only piece texts differ, e.g. code, or a #define
+        nothing tests), so no key is walked again; hashes stay for texts whose pieces are all
+        unchanged."""
+        if (old.shape != self.shape or old.axes != self.axes or old.seen != self.seen
+                or old.sizes != self.sizes or old.failed is not None
+                or old._target_macros() != self._target_macros()):
+            return False
+        changed = {k for k, (a, b) in enumerate(zip(old.pieces, self.pieces)) if a != b}
+        self.bodies, self.body_axes = old.bodies, old.body_axes
+        self.texts, self.text_keys, self._by_values = old.texts, old.text_keys, old._by_values
+        self._hashes = {t: h for t, h in old._hashes.items()
+                        if changed.isdisjoint(old.text_keys[t][0])}
+        return True
+
+    def error_lines(self, tid: int) -> list[int]:
+        """Residual lines (1-based) of the ``#error`` directives text ``tid`` keeps."""
+        errors = self.piece_errors
+        return [n for p in self.text_keys[tid][0] if p >= 0 for n in errors[p]]
 
     # -- results -------------------------------------------------------------------------
     def canonical_text(self, tid: int) -> str:

@@ -284,15 +284,17 @@ class ProgramCache:
             self._pending.append((revision, builds))
 
     def reload(self, new_units_by_hash: Mapping[str, Mapping[str, object]],
-               key_hashes: Mapping[VariantKey, str], revision=None) -> None:
-        """The server client's shape: program hash -> {stage: Unit}, and each key's new hash."""
+               key_hashes: Mapping[VariantKey, str], revision=None, verify: bool = True) -> None:
+        """The server client's shape: program hash -> {stage: Unit}, and each key's new hash.
+        ``verify``: check that the texts hash to it (not for a matrix revision's texts, whose
+        conditionals the driver decides: their blobs were checked against their hashes)."""
         builds = []
         for key, h in key_hashes.items():
             if h not in new_units_by_hash:
                 self._report(f"revision {revision}: no texts for {key} (program {h[:12]})")
                 continue
             units = dict(new_units_by_hash[h])
-            if program_hash(units) != h:  # a torn or corrupt revision: never half-apply it
+            if verify and program_hash(units) != h:  # a torn or corrupt revision: never half-apply it
                 self._report(f"revision {revision}: texts of {key} do not hash to {h[:12]}")
                 continue
             builds.append(VariantBuild(key, self.target, units, h))

@@ -47,12 +47,10 @@ def compile_revision(revision, ctx, target: str = "gl330", *, keep: bool = False
 
     done: dict[str, CompiledVariant] = {}
     out = []
-    for program, variant, entry in revision.variants(target):
-        if only is not None and (program, variant) not in only:
-            continue
+    for program, variant, entry in revision.variants(target, only):
         hit = done.get(entry["program"])
         if hit is None:
-            units = revision.units(entry["stages"])
+            units = revision.entry_units(entry)
             texts = with_partner_stages({s: u.text for s, u in units.items()},
                                         *version_of(next(iter(units.values()))))
             start = time.perf_counter()
@@ -94,13 +92,14 @@ class HotReload:
         if rev is None:
             return None
         cache = self.cache
-        by_hash, keys = rev.reload_args(cache.target)
-        cache.reload(by_hash, keys, revision=rev.number)
+        # a matrix revision lists every variant of the full matrix: make only those in use
+        by_hash, keys = rev.reload_args(cache.target, list(cache.handles) if rev.is_matrix else None)
+        cache.reload(by_hash, keys, revision=rev.number, verify=not rev.is_matrix)
         report = cache.swap()
         self.revision = rev
         named = {(k.program, variant_name(k)): k for k in keys}
         results = []
-        for program, variant, _ in rev.variants(cache.target):
+        for program, variant, _ in rev.variants(cache.target, set(named) if rev.is_matrix else None):
             key = named.get((program, variant))
             if key in report.failed:        # again, for the raw log the server maps itself
                 results += compile_revision(rev, cache.ctx, cache.target, only={(program, variant)})

@@ -30,7 +30,8 @@ from dataclasses import dataclass, field
 from typing import Mapping
 
 from shaderkit import bundle
-from shaderkit.bundle import BundleError, unit_from_blob
+from shaderkit.bundle import BundleError, unit_from_blob, variant_name
+from shaderkit.matrix_bundle import variant_text
 from shaderkit.unit import Unit
 
 from .apply import CompiledVariant, HotReload, compile_revision
@@ -64,9 +65,30 @@ class Revision:
         """Build errors of the server's newest attempt (this revision is the last good one)."""
         return list(self.manifest.get("errors", ()))
 
-    def variants(self, target: str):
-        """(program, variant name, {"program": hash, "stages": {stage: text hash}}) at ``target``."""
-        return bundle.variants(self.manifest, target)
+    @property
+    def is_matrix(self) -> bool:
+        """A matrix revision (``serve --variants all``): one residual text per stage, a variant
+        table; a variant's texts are the residuals with its define lines set."""
+        return self.manifest.get("format") == bundle.MATRIX_FORMAT
+
+    def variants(self, target: str, only=None):
+        """(program, variant name, {"program": hash, "stages": {stage: text hash}}) at ``target``;
+        ``only``: (program, variant name) pairs to list (a matrix revision: all of its table
+        when None, which can be many thousands)."""
+        if not self.is_matrix:
+            for row in bundle.variants(self.manifest, target):
+                if only is None or row[:2] in only:
+                    yield row
+            return
+        programs = self.manifest["programs"]
+        wanted = only if only is not None else (
+            (name, variant_name(dict(zip(e["order"], _decode(code, e)))))
+            for name, e in sorted(programs.items()) for code in e["targets"].get(target, {}).get("variants", ()))
+        for program, variant in sorted(wanted):
+            entry = programs.get(program)
+            found = bundle.variant_entry(entry, variant, target) if entry is not None else None
+            if found is not None:
+                yield program, variant, dict(found, values=bundle.parse_variant_name(variant))
 
     def unit(self, text_hash: str) -> Unit:
         unit = self._units.get(text_hash)
@@ -76,16 +98,40 @@ class Revision:
                                                            bundle.origin_path(text_hash))
         return unit
 
-    def units(self, stages: Mapping[str, str]) -> dict[str, Unit]:
-        return {stage: self.unit(h) for stage, h in stages.items()}
+    def units(self, stages: Mapping[str, str], values: Mapping | None = None) -> dict[str, Unit]:
+        """The stage units of a variant: its texts, or (``values`` given: a matrix revision)
+        its residuals with their define lines set to ``values`` (no line moves, so the
+        residual's origin map holds)."""
+        if values is None:
+            return {stage: self.unit(h) for stage, h in stages.items()}
+        out = {}
+        for stage, h in stages.items():
+            text = variant_text(self.texts[h], self.manifest["residuals"][h]["defines"], values)
+            out[stage] = unit_from_blob(text, self.origins.get(h), bundle.origin_path(h))
+        return out
 
-    def reload_args(self, target: str):
-        """``ProgramCache.reload``'s arguments: ({program hash: {stage: Unit}}, {VariantKey: hash})."""
-        by_hash, keys = {}, {}
-        for program, variant, entry in self.variants(target):
-            keys[bundle.variant_key(program, variant)] = entry["program"]
-            by_hash.setdefault(entry["program"], self.units(entry["stages"]))
-        return by_hash, keys
+    def entry_units(self, entry: Mapping) -> dict[str, Unit]:
+        """``units`` of a row of ``variants``."""
+        return self.units(entry["stages"], entry.get("values"))
+
+    def reload_args(self, target: str, keys=None):
+        """``ProgramCache.reload``'s arguments: ({program hash: {stage: Unit}}, {VariantKey: hash}).
+        ``keys``: the VariantKeys to give (a matrix revision: only those are made)."""
+        only = None if keys is None else {(k.program, variant_name(k)) for k in keys}
+        by_hash, out = {}, {}
+        for program, variant, entry in self.variants(target, only):
+            out[bundle.variant_key(program, variant)] = entry["program"]
+            if entry["program"] not in by_hash:
+                by_hash[entry["program"]] = self.entry_units(entry)
+        return by_hash, out
+
+
+def _decode(code: str, entry: Mapping) -> list[int]:
+    """A matrix variant code's values (``bundle.variant_code``'s inverse)."""
+    axes = entry["axes"]
+    if any(len(axes[a]["values"]) > 36 for a in entry["order"]):
+        return [axes[a]["values"][int(d)] for a, d in zip(entry["order"], code.split("."))]
+    return [axes[a]["values"][int(d, 36)] for a, d in zip(entry["order"], code)]
 
 
 @dataclass

@@ -8,7 +8,8 @@ import time
 
 import pytest
 
-from shaderkit.build import IncrementalBuilder, write_bundle
+from shaderkit.build import IncrementalBuilder, build_bundle, write_bundle
+from shaderkit.bundle import MATRIX_FORMAT
 from shaderkit.server.build import SnapshotBuilder, render_diagnostic
 from shaderkit.server.config import DEFAULT_EXTENSIONS, ServerConfig, ServerConfigError
 from shaderkit.server.snapshot import Unstable, read_snapshot
@@ -64,9 +65,12 @@ def test_snapshot_of_a_tree_written_just_now_is_unstable(project):
 
 def test_build_matches_the_bundle_writer(project, tmp_path):
     """Same program table as ``cli.py build`` writes; texts are the bundle's blobs."""
-    result = SnapshotBuilder(variants="all").build(snap(project))
+    selection = ({"program": "main", "defines": {"FOG": f, "MODE": m}} for f in (0, 1) for m in (0, 1, 2))
+    result = SnapshotBuilder(variants=tuple(selection)).build(snap(project))
     assert result.ok, result.errors
-    builder = IncrementalBuilder(str(project / "programs.toml"), variants="all")
+    builder = IncrementalBuilder(str(project / "programs.toml"),
+                                 variants=[{"program": "main", "defines": {"FOG": f, "MODE": m}}
+                                           for f in (0, 1) for m in (0, 1, 2)])
     write_bundle(builder.build(), builder.manifest, str(tmp_path / "dist"))
     bundle = json.loads((tmp_path / "dist" / "manifest.json").read_text())
     assert result.programs == bundle["programs"]
@@ -75,6 +79,51 @@ def test_build_matches_the_bundle_writer(project, tmp_path):
         assert (tmp_path / "dist" / "blobs" / f"{digest}.glsl").read_text() == unit.text
     assert set(result.programs["main"]["variants"]) == {
         f"FOG={f},MODE={m}" for f in (0, 1) for m in (0, 1, 2)}
+
+
+def test_all_variants_is_the_matrix_bundle(project, tmp_path):
+    """``--variants all`` serves what ``cli.py build --variants all`` writes: the matrix format."""
+    result = SnapshotBuilder(variants="all").build(snap(project))
+    assert result.ok, result.errors
+    build_bundle(str(project / "programs.toml"), "all", out_dir=str(tmp_path / "dist"))
+    bundle = json.loads((tmp_path / "dist" / "manifest.json").read_text())
+    assert bundle["format"] == MATRIX_FORMAT
+    assert (result.programs, result.residuals, result.targets) == (
+        bundle["programs"], bundle["residuals"], bundle["targets"])
+    for digest, unit in result.blobs.items():
+        assert (tmp_path / "dist" / "blobs" / f"{digest}.glsl").read_text() == unit.text
+    assert len(result.programs["main"]["targets"]["gl330"]["variants"]) == 6
+
+
+def test_all_variants_after_edits_equal_a_fresh_build(project):
+    """The matrix kept across edits (residuals adopting their keys' texts) serves what a
+    fresh build serves: code-only edits, a #define nothing tests, a new #if, a new axis use."""
+    builder = SnapshotBuilder(variants="all")
+    assert builder.build(snap(project)).ok
+    leaf = project / "lib" / "leaf.glsl"
+    edits = [lambda t: t + "\nfloat extra() { return 2.0; }\n",
+             lambda t: t + "\n#define NOBODY_TESTS_THIS 3\n",
+             lambda t: t + "\n#if MODE == 2\nfloat only_mode2() { return 1.0; }\n#endif\n",
+             lambda t: t + "\nfloat uses_fog() { return float(FOG); }\n"]
+    for k, edit in enumerate(edits):
+        leaf.write_text(edit(leaf.read_text()))
+        kept = builder.build(snap(project))
+        fresh = SnapshotBuilder(variants="all").build(snap(project))
+        assert kept.ok and fresh.ok, (kept.errors, fresh.errors)
+        assert (kept.programs, kept.residuals) == (fresh.programs, fresh.residuals), f"edit {k}"
+        assert {h: u.text for h, u in kept.blobs.items()} == {h: u.text for h, u in fresh.blobs.items()}
+    assert builder.matrix.adopted >= 2     # the first two edits walked no key
+
+
+def test_all_variants_error_directive_names_a_variant(project):
+    main = project / "main.frag"
+    main.write_text(main.read_text().replace("void main()", "#if MODE == 2 && FOG == 1\n#error no fog in mode 2\n#endif\nvoid main()", 1))
+    result = SnapshotBuilder(variants="all").build(snap(project))
+    assert not result.ok and result.programs is None
+    err = result.errors[0]
+    line = main.read_text().split("\n").index("#error no fog in mode 2") + 1
+    assert (err["location"], err["message"]) == (f"main.frag:{line}", "#error no fog in mode 2")
+    assert err["variant"] == "FOG=1,MODE=2" and err["program"] == "main"
 
 
 def test_default_variants_only(project):
@@ -91,7 +140,8 @@ def test_build_reads_the_snapshot_not_the_disk(project):
 
 
 def test_rebuild_only_preprocesses_what_changed(project):
-    builder = SnapshotBuilder(variants="all")
+    builder = SnapshotBuilder(variants=tuple({"program": "main", "defines": {"FOG": f, "MODE": m}}
+                                             for f in (0, 1) for m in (0, 1, 2)) + ({"program": "other"},))
     builder.build(snap(project))
     (project / "other.frag").write_text((project / "other.frag").read_text() + "// edited\n")
     before = len(builder.resolver.log)

@@ -6,6 +6,8 @@ import json
 
 import pytest
 
+from shaderkit.bundle import MATRIX_FORMAT, parse_variant_name, variant_entry
+from shaderkit.matrix_bundle import variant_text
 from shaderkit.server import ServerConfig, create_app
 
 from .live_support import rebuild
@@ -16,9 +18,17 @@ BROKEN_LEAF = "#pragma once\n// leaf\nfloat leaf() { return undeclared_thing; }\
 
 
 async def stage_texts(client, program="main", variant=None, target="es300"):
+    """The revision and the stage texts a client compiles for ``variant`` (either format)."""
     doc = await (await client.get("/manifest.json")).json()
-    entry = doc["programs"][program]["variants"]
-    stages = entry[variant or next(iter(entry))][target]["stages"]
+    entry = doc["programs"][program]
+    if doc["format"] == MATRIX_FORMAT:
+        found = variant_entry(entry, variant, target)
+        texts = {s: await (await client.get(f"/blob/{h}")).text() for s, h in found["stages"].items()}
+        values = parse_variant_name(variant)
+        return doc["revision"], {s: variant_text(t, doc["residuals"][found["stages"][s]]["defines"], values)
+                                 for s, t in texts.items()}
+    variants = entry["variants"]
+    stages = variants[variant or next(iter(variants))][target]["stages"]
     return doc["revision"], {s: await (await client.get(f"/blob/{h}")).text() for s, h in stages.items()}
 
 
@@ -87,6 +97,13 @@ async def test_variants_by_defines(aiohttp_client, project):
     report = await post(client, {"revision": rev, "program": "main", "target": "gl330",
                                  "defines": {"MODE": 2}, "logs": {"fragment": f"0:{n}(13): error: oops\n"}})
     assert report["variant"] == "FOG=0,MODE=2" and report["diagnostics"][0]["location"].startswith("main.frag:10")
+    # a matrix revision: the residual keeps every branch, so MODE=1's line maps as well
+    m = line_of(texts["fragment"], "vec4(leaf())")
+    report = await post(client, {"revision": rev, "program": "main", "target": "gl330", "variant": "FOG=1,MODE=1",
+                                 "logs": {"fragment": f"0:{m}(13): error: oops\n"}})
+    assert report["diagnostics"][0]["location"].startswith("main.frag:8")
+    await post(client, {"revision": rev, "program": "main", "target": "gl330", "variant": "FOG=1,MODE=7",
+                        "log": "x"}, 400)
 
 
 @pytest.mark.parametrize("body, status, reason", [

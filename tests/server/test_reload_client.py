@@ -219,6 +219,46 @@ async def test_hot_reload_keeps_the_last_good_program_and_recovers(live, project
         cache.release()
 
 
+async def test_a_matrix_revision_compiles_and_reloads_the_variants_in_use(live, project, clients, http,
+                                                                         gl_context):
+    """``serve --variants all``: residual texts and a variant table; the client makes the
+    texts of the variants it draws (define lines set), maps errors through the residual."""
+    from shaderkit.renderer.gpu.program_cache import ProgramCache
+
+    server = await live(watch=False, variants="all")
+    client = clients(server.url, mode="longpoll", name="matrix-renderer")
+    rev = await ready(client)
+    assert rev.is_matrix and len(rev.texts) == 6        # (main: 2 stages, other: 1) x 2 targets
+    results = compile_revision(rev, gl_context, "gl330")
+    assert {(r.program, r.variant) for r in results} == {
+        ("main", f"FOG={f},MODE={m}") for f in (0, 1) for m in (0, 1, 2)} | {("other", "FOG=0"), ("other", "FOG=1")}
+    assert all(r.ok for r in results)
+    compiled = [r for r in results if r.seconds > 0]    # variants of one program hash: compiled once
+    assert len(compiled) == len({rev.variants("gl330", {(r.program, r.variant)}).__next__()[2]["program"]
+                                 for r in results})
+    cache = ProgramCache(gl_context, str(project / "programs.toml"), target="gl330", blocks=())
+    hot = HotReload(client, cache)
+    try:
+        handle = cache.get("main", {"MODE": 1})
+        good = handle.program_hash
+        main = "main.frag"
+        await edit(server, project, main, (project / main).read_text().replace("vec4(leaf())", "vec4(leaf() * 2.0)"))
+        report = await ready_for(hot, client)
+        assert report.ok and handle.program_hash != good and handle.program is not None
+        assert set(report.swapped) == {VariantKey.of("main", {"MODE": 1, "FOG": 0})}   # only what is drawn
+        await edit(server, project, LEAF, BROKEN_LEAF)
+        report = await ready_for(hot, client)
+        assert VariantKey.of("main", {"MODE": 1, "FOG": 0}) in report.failed
+        deadline = time.monotonic() + 5
+        while (posted := await _report_of(http, server, "matrix-renderer", "main"))["ok"]:
+            assert time.monotonic() < deadline, "the failure was never reported"
+            await asyncio.sleep(0.02)
+        assert posted["variant"] == "FOG=0,MODE=1"
+        assert posted["diagnostics"][0]["location"].startswith("lib/leaf.glsl:3:")
+    finally:
+        cache.release()
+
+
 async def ready_for(hot: HotReload, client: ReloadClient, timeout: float = 5.0):
     """Frame boundaries until one applies a revision (the report)."""
     deadline = time.monotonic() + timeout
