@@ -316,14 +316,18 @@ def throughput(seconds: float, clients: int) -> dict:
 
 
 # -- entry point -----------------------------------------------------------------------------
-def republish(edits: int) -> dict:
-    """The project's own shaders under the server's build (the work between snapshot and
-    publish), default sets: a code-only edit and a directive edit of ``encoder.glsl``, which
-    every stage that decodes normals includes.  Each edit is a new snapshot, as the watcher
-    hands over."""
+def republish(edits: int, variants: str = "used") -> dict:
+    """The project's own shaders under the server's build, ``variants`` "used" (the default
+    sets) or "all" (the full matrix, published as the matrix bundle): a code-only edit and a
+    directive edit of ``encoder.glsl``, which every stage that decodes normals includes.  Each
+    edit is a new snapshot, as the watcher hands over; timed: snapshot read + build (what
+    stands between the debounce and the publish) and the manifest's encoding (the first
+    request after the publish pays it)."""
+    from shaderkit.bundle import manifest_bytes
     from shaderkit.resources import bundled_shader_root
     from shaderkit.server.build import SnapshotBuilder
     from shaderkit.server.config import ServerConfig
+    from shaderkit.server.revisions import RevisionStore
     from shaderkit.server.snapshot import read_snapshot
 
     config = ServerConfig()
@@ -336,24 +340,42 @@ def republish(edits: int) -> dict:
             return read_snapshot(root, extensions=config.extensions, max_file_bytes=config.max_file_bytes,
                                  max_tree_bytes=config.max_tree_bytes, max_files=config.max_files)
 
-        builder = SnapshotBuilder(variants="used")
-        start = time.perf_counter()
-        first = builder.build(snap())
-        out = {"cold_build_s": round(time.perf_counter() - start, 3),
-               "variants": sum(len(p["variants"]) for p in first.programs.values())}
+        builder = SnapshotBuilder(variants=variants)
+        store = RevisionStore(root)
+
+        def publish() -> tuple[float, float, object]:
+            start = time.perf_counter()
+            result = builder.build(snap())
+            if not result.ok:
+                raise RuntimeError(f"the edited project does not build: {result.errors[:1]}")
+            built = time.perf_counter()
+            rev = store.publish(result)
+            size = len(manifest_bytes(rev.document(store.epoch, [])))
+            return built - start, time.perf_counter() - built, (result, size)
+
+        build_s, _, (first, size) = publish()
+        out = {"variants_mode": variants, "cold_build_s": round(build_s, 3), "manifest_bytes": size,
+               "variants": sum(sum(bundle_counts(p).values()) for p in first.programs.values()),
+               "texts": len(first.blobs)}
         path = os.path.join(root, "encoder.glsl")
         for kind in ("code-only", "directive"):
-            times = []
+            builds, encodes = [], []
             for k in range(edits):
                 with open(path, "a", encoding="utf-8") as fh:
                     fh.write(f"\nfloat shaderkit_bench_{kind[0]}{k}() {{ return {k}.0; }}\n" if kind == "code-only"
                              else f"\n#define SHADERKIT_BENCH_{k} {k}\n")
-                result = builder.build(snap())
-                if not result.ok:
-                    raise RuntimeError(f"the edited project does not build: {result.errors[:1]}")
-                times.append(result.seconds)
-            out[kind] = latency_summary(times)
+                build_s, encode_s, _ = publish()
+                builds.append(build_s)
+                encodes.append(encode_s)
+            out[kind] = latency_summary(builds)
+            out[kind + " manifest"] = latency_summary(encodes)
     return out
+
+
+def bundle_counts(entry) -> dict:
+    from shaderkit.bundle import program_targets
+
+    return program_targets(entry)
 
 
 def main(argv) -> int:
@@ -378,6 +400,7 @@ def main(argv) -> int:
                              and lp["torn"] == 0 and lp["in_order"])}
     if args.project_edits:
         out["project_republish"] = republish(args.project_edits)
+        out["project_republish_all"] = republish(args.project_edits, "all")
     if not args.skip_throughput:
         out["throughput"] = throughput(args.seconds, args.clients)
     save_results("hotreload", out)
@@ -395,13 +418,16 @@ def _print(out: dict) -> None:
         for stage, s in res["stages"].items():
             if s.get("n"):
                 print(f"  {stage:20} p50 {s['p50_ms']:7.1f} ms  p95 {s['p95_ms']:7.1f} ms  max {s['max_ms']:7.1f} ms")
-    r = out.get("project_republish")
-    if r:
-        print(f"project shaders, default sets ({r['variants']} variants): cold build {r['cold_build_s']} s")
+    for key, label, goal in (("project_republish", "default sets", 200), ("project_republish_all", "--variants all", 1000)):
+        r = out.get(key)
+        if not r:
+            continue
+        print(f"project shaders, {label} ({r['variants']} variants x target, {r['texts']} texts, manifest "
+              f"{r['manifest_bytes']:,} B): cold build {r['cold_build_s']} s")
         for kind in ("code-only", "directive"):
-            s = r[kind]
+            s, m = r[kind], r[kind + " manifest"]
             print(f"  {kind:10} edit of encoder.glsl -> built: p50 {s['p50_ms']:7.1f} ms  p95 {s['p95_ms']:7.1f} ms"
-                  f"  (target <= 200 ms)")
+                  f"  (target <= {goal} ms); + manifest encoded p50 {m['p50_ms']:.1f} ms")
     t = out.get("throughput")
     if t:
         for name in ("nginx", "http.server", "shaderkit serve"):

@@ -10,9 +10,9 @@ import time
 
 from aiohttp import web
 
-from . import keys
 from shaderkit.bundle import program_targets
 
+from . import keys
 from .build import render_diagnostic
 from .http import etag_matches, fail, not_modified
 
