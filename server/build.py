@@ -58,6 +58,8 @@ class SnapshotBuilder:
         self.resolver: VariantResolver | None = None
         self.clean: dict[int, Unit] = {}    # texts without a live #error (the unit kept: ids stay unique)
         self.last: Snapshot | None = None     # the snapshot the memos are valid for
+        self.keys: dict[str, list] = {}       # program -> its selected keys, for keys_source
+        self.keys_source: bytes | None = None
         self.matrix: Matrix | None = None     # variants "all": residuals and key tables
         self.matrix_source: bytes | None = None   # the programs.toml the matrix was made for
 
@@ -98,13 +100,19 @@ class SnapshotBuilder:
         if self.variants == "all":
             return self._build_matrix(snap, manifest, changed)
         builds, errors, seen = {}, [], set()
+        source = snap.files[self.manifest_rel]
+        if self.keys_source != source:      # the selection's keys: the manifest decides them
+            self.keys, self.keys_source = {}, source
         for program in manifest.programs.values():
-            try:
-                keys = select_keys(self.resolver, program, list(self.variants)
-                                   if isinstance(self.variants, tuple) else self.variants)
-            except ShaderkitError as err:   # a requested variant the manifest does not allow
-                errors.append(error_dict(err, snap, program=program.name))
-                continue
+            keys = self.keys.get(program.name)
+            if keys is None:
+                try:
+                    keys = self.keys[program.name] = select_keys(
+                        self.resolver, program,
+                        list(self.variants) if isinstance(self.variants, tuple) else self.variants)
+                except ShaderkitError as err:   # a requested variant the manifest does not allow
+                    errors.append(error_dict(err, snap, program=program.name))
+                    continue
             for target in sorted(manifest.targets):
                 for key in keys:
                     try:
@@ -211,12 +219,25 @@ def matrix_error_directives(matrix: Matrix, doc: dict, snap: Snapshot, limit: in
 _ERROR_DIRECTIVE = re.compile(r"^[ \t]*#[ \t]*error\b[ \t]*(.*)$", re.M)
 
 
+def _error_line_start(text: str) -> int:
+    """Where the first ``#error`` line starts, or -1: ``str.find`` over the few "error"s of a
+    text is many times faster than the multi-line regex over all of it (texts are ~30 KB)."""
+    i = text.find("error")
+    while i >= 0:
+        start = text.rfind("\n", 0, i) + 1
+        if text[start:i].strip(" \t") == "#" and not (text[i + 5:i + 6].isalnum() or text[i + 5:i + 6] == "_"):
+            return start
+        i = text.find("error", i + 5)
+    return -1
+
+
 def error_directive(unit: Unit, snap: Snapshot, at_line: int | None = None, **context) -> dict | None:
     """A ``#error`` the preprocessor kept (it keeps live branches only): every driver
     rejects the stage, so it is a build error at the directive, not a good revision.
     ``at_line``: the text's line of the directive (a residual keeps dead ones too)."""
     if at_line is None:
-        m = _ERROR_DIRECTIVE.search(unit.text)
+        start = _error_line_start(unit.text)
+        m = None if start < 0 else _ERROR_DIRECTIVE.match(unit.text, start)
         if m is None:
             return None
         out_line = unit.text.count("\n", 0, m.start()) + 1

@@ -204,3 +204,17 @@ def test_an_include_that_appears_later_is_picked_up(project):
 def test_config_is_validated(bad):
     with pytest.raises(ServerConfigError):
         ServerConfig(**bad)
+
+
+def test_the_error_directive_finder_agrees_with_the_regex():
+    """The fast look-up for a live #error finds what the multi-line regex finds."""
+    import random
+
+    from shaderkit.server.build import _ERROR_DIRECTIVE, _error_line_start
+
+    rng = random.Random(7)
+    parts = ["#", "error", " ", "\t", "\n", "x", "_", "// ", "errors", "#pragma ", "1", "#  "]
+    for _ in range(3000):
+        text = "".join(rng.choice(parts) for _ in range(rng.randint(0, 12)))
+        m = _ERROR_DIRECTIVE.search(text)
+        assert _error_line_start(text) == (m.start() if m else -1), repr(text)
