@@ -33,6 +33,9 @@ from shaderkit.errors import UsageError
 from shaderkit.renderer.scene.ubo_blocks import SHARED_CONFIG
 
 KEYS = ("config", "campos", "lookat", "date", "quality")
+# the /view page's own settings: not scene state; the page keeps them in the fragment
+# (/view?campos=...#client=me&maxzoom=12), which decode_query never reads
+VIEW_PAGE_KEYS = ("client", "maxzoom")
 _CODES = {"float": "d", "uint": "I", "int": "i", "bool": "I"}
 PAYLOAD_FORMAT = ">" + "".join(_CODES[f.glsl_type.base] * math.prod(f.value_shape or (1,))
                                for f in SHARED_CONFIG.fields)
@@ -269,7 +272,8 @@ def _format_quality(value: float) -> str:
 # --- whole query ---------------------------------------------------------------------------
 
 def decode_query(text: str) -> UrlState:
-    """A URL, '?query' or 'query' -> UrlState; unknown or repeated keys are errors."""
+    """A URL, '?query' or 'query' -> UrlState; unknown or repeated keys are errors; the
+    fragment ('#...', where /view keeps its own settings) is not read."""
     if len(text) > MAX_QUERY_CHARS:
         raise UrlStateError("query", f"{len(text)} characters (limit {MAX_QUERY_CHARS})")
     query = text.split("?", 1)[1] if "?" in text else text
@@ -279,7 +283,10 @@ def decode_query(text: str) -> UrlState:
         key, sep, value = part.partition("=")
         key = unquote(key)
         if key not in KEYS:
-            raise UrlStateError("query", f"unknown key {key!r} (known: {', '.join(KEYS)})")
+            hint = (f"; {key!r} is a /view page setting, not scene state: give it after '#' "
+                    f"(/view?campos=...#{key}=...), as the page writes its own URL"
+                    if key in VIEW_PAGE_KEYS else "")
+            raise UrlStateError("query", f"unknown key {key!r} (known: {', '.join(KEYS)}){hint}")
         if not sep or key in found:
             raise UrlStateError(key, "given twice" if sep else "has no '=value'")
         try:

@@ -197,6 +197,19 @@ def test_full_query():
     assert decode_query("?" + text) == state == decode_query(text + "&")
 
 
+def test_view_page_keys_belong_in_the_fragment():
+    # /view writes its own settings after '#': the query stays the original's format
+    url = ("http://127.0.0.1:8000/view?campos=47.068000_12.690000_4200.00&quality=0.5"
+           "#client=chromium&maxzoom=12")
+    assert decode_query(url) == UrlState(campos=GeoPoint(47.068, 12.69, 4200.0), quality=0.5)
+    for key in ("client", "maxzoom"):
+        with pytest.raises(UrlStateError, match=rf"unknown key '{key}'.*/view page setting.*after '#'"):
+            decode_query(f"quality=1&{key}=x")
+    with pytest.raises(UrlStateError) as info:
+        decode_query("zoom=3")
+    assert "/view" not in str(info.value)     # no hint for a key that is nobody's
+
+
 def test_absent_keys_are_none_not_defaults():
     assert decode_query("") == UrlState()
     assert decode_query("quality=1") == UrlState(quality=1.0)

@@ -286,7 +286,7 @@ async def test_view_hot_reloads_compose_keeps_the_last_good_program_and_reports(
         assert entry["vendor"] and entry["renderer"], entry
         assert "SwiftShader" in entry["renderer"] or "Google" in entry["vendor"], entry
         notes = [d["message"] for r in entry["reports"] for d in r["diagnostics"] if "frame timings" in d["message"]]
-        assert notes and re.search(r"5 frames, draw \+ gl.finish [\d. ]+ ms", notes[0]), notes
+        assert notes and re.search(r"5 frames, draw \+ gl.finish \+ 1-pixel readPixels [\d. ]+ ms", notes[0]), notes
         assert {r["program"] for r in entry["reports"]} >= {"atmosphere_bg", "tile", "compose"}
         posted = await page.evaluate("() => window.shaderkitView.reports")
         assert all(r["status"] == 200 for r in posted), posted
@@ -306,6 +306,23 @@ async def test_view_hot_reloads_compose_keeps_the_last_good_program_and_reports(
         await page.close()
     finally:
         server.stop()
+
+
+async def _orbit(page, wheel: float = 0.0) -> None:
+    """A left drag across the canvas (and a wheel turn), then the throttled last URL write."""
+    box = await page.locator("#view").bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    written = await page.evaluate("() => window.shaderkitView.urlState.written || 0")
+    await page.mouse.move(x, y)
+    await page.mouse.down()
+    for step in range(1, 11):
+        await page.mouse.move(x + 8 * step, y + 2 * step)
+        await asyncio.sleep(0.03)
+    await page.mouse.up()
+    if wheel:
+        await page.mouse.wheel(0, wheel)
+    await page.wait_for_function(f"() => (window.shaderkitView.urlState.written || 0) > {written}", timeout=5_000)
+    await asyncio.sleep(0.4)                       # the throttled last write
 
 
 def _url_decode(query: str) -> dict:
@@ -340,16 +357,7 @@ async def test_view_reads_and_keeps_the_url_state(dem_server, browser):
     assert abs(state["sun"]["azimuth"] - float(az)) < 1e-6 and abs(state["sun"]["zenith"] - float(zenith)) < 1e-6
     np.testing.assert_allclose(state["sun"]["dir"], light_direction(az, zenith), atol=1e-9)
 
-    box = await page.locator("#view").bounding_box()
-    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
-    await page.mouse.move(x, y)
-    await page.mouse.down()
-    for step in range(1, 11):
-        await page.mouse.move(x + 8 * step, y + 2 * step)
-        await asyncio.sleep(0.03)
-    await page.mouse.up()
-    await page.wait_for_function("() => (window.shaderkitView.urlState.written || 0) > 0", timeout=5_000)
-    await asyncio.sleep(0.4)                       # the throttled last write
+    await _orbit(page)
     url = page.url
     after = _url_decode(url)
     assert after["campos"] != given["campos"], (url, given)
@@ -360,4 +368,56 @@ async def test_view_reads_and_keeps_the_url_state(dem_server, browser):
     shown = await page.evaluate("() => window.shaderkitView.camera")
     assert f"campos={shown['campos']}" in url, (shown, url)
     assert not [line for line in console if line.startswith(("error", "pageerror"))], console
+    await page.close()
+
+
+def _assert_points_close(decoded: dict, points: dict, what: str) -> None:
+    """lat/lon within the URL's 6 decimals (5e-7 deg, ~5 cm), alt within its 2 (5 mm)."""
+    for key in ("campos", "lookat"):
+        lat, lon, alt = points[key]
+        got = decoded[key]
+        assert abs(got["lat"] - lat) <= 6e-7 and abs(got["lon"] - lon) <= 6e-7, (what, key, got, points[key])
+        assert abs(got["alt"] - alt) <= 6e-3, (what, key, got, points[key])
+
+
+async def test_the_views_own_url_decodes_with_the_cli_after_the_camera_moves(dem_server, browser):
+    """The address bar is the original's format (config, campos, lookat, date, quality) after any
+    move; the page's own keys (client, maxzoom), given in the query as older links did, move to
+    the fragment, and the URL read back decodes with the real CLI to the camera the page has."""
+    import aiohttp
+
+    async with aiohttp.ClientSession() as http, http.get(dem_server + "/tiles/metadata.json") as resp:
+        dem_maxzoom = (await resp.json())["maxzoom"]
+    start = ("campos=47.068000_12.690000_4200.00&lookat=47.074000_12.695000_3400.00&quality=0.5"
+             "&client=chromium-url&maxzoom=11")
+    page = await browser.new_page()
+    console = await load_view(page, dem_server + "/view?" + start)
+    url = page.url
+    query, _, fragment = url.partition("#")
+    assert "client=" not in query and "maxzoom=" not in query, url
+    assert dict(p.split("=", 1) for p in fragment.split("&")) == {"client": "chromium-url", "maxzoom": "11"}, url
+    settings = await page.evaluate("() => window.shaderkitView.settings")
+    assert settings == {"client": "chromium-url", "quality": 0.5, "maxZoom": min(11, dem_maxzoom)}, settings
+    _assert_points_close(await asyncio.to_thread(_url_decode, url),
+                         await page.evaluate("() => window.shaderkitView.viewPoints()"), "before a move")
+
+    await _orbit(page, wheel=-300)                 # orbit, then zoom in towards the look-at point
+    url = page.url
+    decoded = await asyncio.to_thread(_url_decode, url)
+    points = await page.evaluate("() => window.shaderkitView.viewPoints()")
+    _assert_points_close(decoded, points, "after the move")
+    assert abs(decoded["campos"]["lat"] - 47.068) > 1e-4 or abs(decoded["campos"]["lon"] - 12.69) > 1e-4, url
+    keys = [part.split("=", 1)[0] for part in url.split("?", 1)[1].split("#", 1)[0].split("&")]
+    assert keys == ["campos", "lookat", "quality"], url
+    assert url.endswith("#client=chromium-url&maxzoom=11"), url
+
+    # the URL read back opens the same view, with the page's settings from the fragment
+    again = await browser.new_page()
+    console_again = await load_view(again, url)
+    _assert_points_close(decoded, await again.evaluate("() => window.shaderkitView.viewPoints()"), "reopened")
+    assert (await again.evaluate("() => window.shaderkitView.settings"))["client"] == "chromium-url"
+    assert again.url == url, (again.url, url)      # nothing to tidy: the query is already the original's
+    for lines in (console, console_again):
+        assert not [line for line in lines if line.startswith(("error", "pageerror"))], lines
+    await again.close()
     await page.close()

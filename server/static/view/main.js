@@ -17,27 +17,48 @@ import { Camera, add, encodePoint, length, scale, sub, viewFromQuery, worldToLat
 import { Renderer, sharedConfig } from "./render.js";
 import { children, decodeHeights, selectTiles, tileBounds, tileKey } from "./tiles.js";
 import { VARIANT_FIELDS, decodeConfig, decodeDate, lightDirection, suncalcAngles } from "./urlstate.js";
+import { defaultVariant, stageSource } from "./variants.js";
 
 const TARGET = "es300";
 const PROGRAMS = ["atmosphere_bg", "tile", "compose"];
 const MAX_FETCHES = 6;
-const TIMED_FRAMES = 5;          // frames timed (draw + gl.finish) after each revision
+const TIMED_FRAMES = 5;          // frames timed (draw + renderer.sync(): the GPU done) after each revision
 const URL_THROTTLE_MS = 250;
 
 const body = document.body;
 const canvas = document.getElementById("view");
 const message = document.getElementById("message");
-const query = new URLSearchParams(location.search);
-const client = (query.get("client") || "view-" + Math.random().toString(16).slice(2, 10))
+// The address bar's query holds the original's keys only (renderer/scene/urlstate.py KEYS), so
+// `cli.py url decode` and `render --url` read the page's URL; the page's own settings (client,
+// maxzoom) live in the fragment: /view?campos=...&lookat=...#client=me&maxzoom=12 (read from the
+// query too, for older links, and moved to the fragment when the page writes its URL).
+const SCENE_KEYS = ["config", "campos", "lookat", "date", "quality"];
+const query = sceneQuery(location.search);
+const fragment = new URLSearchParams(location.hash.slice(1));
+const pageParam = (name) => (fragment.has(name) ? fragment.get(name) : query.get(name));
+const client = (pageParam("client") || "view-" + Math.random().toString(16).slice(2, 10))
   .replace(/[^\w.:@+\- ]/g, "_").slice(0, 64);
 const exposed = window.shaderkitView = {
   glError: null, frames: 0, tiles: 0, camera: null, missing: 0, driver: null, reports: [], timings: [],
-  events: "connecting", urlState: {},
+  events: "connecting", urlState: {}, settings: { client },
+  viewPoints: () => view && { campos: worldToLatLonAlt(view.position), lookat: worldToLatLonAlt(view.target) },
   readSky: () => renderer.readSky(), terrainShare: () => renderer.terrainShare(),
   meanColour: () => renderer.meanColour(),
+  // benchmarks: n more draws of the last frame's camera and tiles, each draw + sync in ms
+  timeFrames: (n) => {
+    if (!lastFrame) return [];
+    const out = [];
+    for (let i = 0; i < n; i++) {
+      const t0 = performance.now();
+      renderer.draw(lastFrame.cam, lastFrame.drawable);
+      renderer.sync();
+      out.push(performance.now() - t0);
+    }
+    return out;
+  },
 };
 
-let renderer = null, view = null, fatal = false;
+let renderer = null, view = null, fatal = false, lastFrame = null;
 const texts = new Map();              // blob hash -> text
 const loaded = new Set();             // tile keys with textures
 const missing = new Set();            // tile keys answered 404 / 204
@@ -83,8 +104,23 @@ function describe(d) {
   return out.join("\n");
 }
 
+// the query's parts as urlstate.py reads them: split on '&' and the first '=', percent-decoded
+// ('+' stays '+', unlike URLSearchParams); raw keeps each part's text as it is
+function splitQuery(search) {
+  const decode = (text) => { try { return decodeURIComponent(text); } catch (err) { return text; } };
+  return search.replace(/^\?/, "").split("&").filter(Boolean).map((raw) => {
+    const i = raw.indexOf("=");
+    return { raw, key: decode(i < 0 ? raw : raw.slice(0, i)), value: i < 0 ? null : decode(raw.slice(i + 1)) };
+  });
+}
+function sceneQuery(search) {       // {get(key) -> the first value or null}
+  const found = new Map();
+  for (const { key, value } of splitQuery(search)) if (value !== null && !found.has(key)) found.set(key, value);
+  return { get: (key) => (found.has(key) ? found.get(key) : null) };
+}
+
 function numberParam(name, fallback, lo, hi) {
-  const raw = query.get(name);
+  const raw = SCENE_KEYS.includes(name) ? query.get(name) : pageParam(name);
   if (raw === null) return fallback;
   const value = Number(raw);
   if (!Number.isFinite(value) || value < lo || value > hi) throw new Error(`URL ${name}: want ${lo}..${hi}, got ${raw}`);
@@ -92,16 +128,6 @@ function numberParam(name, fallback, lo, hi) {
 }
 
 // -- programs -----------------------------------------------------------------------------------
-function defaultVariant(entry) {
-  const defaults = Object.fromEntries(Object.entries(entry.axes || {}).map(([a, spec]) => [a, String(spec.default)]));
-  const keys = Object.keys(entry.variants);
-  const isDefault = (key) => key.split(",").filter(Boolean).every((pair) => {
-    const [axis, value] = pair.split("=");
-    return !(axis in defaults) || defaults[axis] === value;
-  });
-  return keys.find(isDefault) || keys[0];
-}
-
 async function blob(hash) {
   if (!texts.has(hash)) {
     const resp = await fetch("blob/" + hash);
@@ -169,12 +195,14 @@ async function syncPrograms() {
   for (const name of PROGRAMS) {
     const entry = doc.programs && doc.programs[name];
     if (!entry) throw new Error(`the manifest has no program ${name}`);
-    const variant = defaultVariant(entry);
-    const target = entry.variants[variant][TARGET];
-    if (!target) throw new Error(`program ${name} (${variant}) has no ${TARGET} target`);
+    const target = defaultVariant(doc, entry, TARGET);      // either manifest format (variants.js)
+    if (!target) throw new Error(`program ${name} has no ${TARGET} variant`);
+    const variant = target.variant;
     if (installed[name] && installed[name].hash === target.program) continue;   // same identity: kept
     const sources = {};
-    for (const [stage, hash] of Object.entries(target.stages)) sources[stage] = await blob(hash);
+    for (const [stage, hash] of Object.entries(target.stages)) {
+      sources[stage] = stageSource(doc, hash, await blob(hash), target.values);
+    }
     compiled.push({ name, variant, hash: target.program, result: renderer.compileProgram(sources) });
   }
   // the swap: every good program of this revision at once (no frame runs inside this task)
@@ -224,7 +252,7 @@ function reportTimings(t) {
   if (!c) return;
   const ms = t.samples.slice().sort((a, b) => a - b);
   const median = ms[ms.length >> 1];
-  const note = `view frame timings at revision ${t.revision}: ${ms.length} frames, draw + gl.finish ` +
+  const note = `view frame timings at revision ${t.revision}: ${ms.length} frames, draw + gl.finish + 1-pixel readPixels ` +
     `${t.samples.map((v) => v.toFixed(1)).join(" ")} ms (median ${median.toFixed(1)} ms), ` +
     `${canvas.width}x${canvas.height} px, ${exposed.tiles} tiles`;
   exposed.timings.push({ revision: t.revision, samples: t.samples, median });
@@ -319,10 +347,11 @@ function frame() {
     for (const t of wanted) if (!pending.has(t.key)) pending.set(t.key, { z: t.z, x: t.x, y: t.y });
     pump();
     const drawable = selected.filter((t) => loaded.has(t.key));
+    lastFrame = { cam, drawable };
     const t0 = performance.now();
     const drawn = renderer.draw(cam, drawable);
     if (timing) {                                  // the few frames after a revision: timed
-      renderer.gl.finish();
+      renderer.sync();
       timing.samples.push(performance.now() - t0);
       if (timing.samples.length >= TIMED_FRAMES) { reportTimings(timing); timing = null; } else requestFrame();
     }
@@ -379,15 +408,31 @@ function zoom(deltaY) {
 }
 
 // -- the address bar: campos / lookat / quality as the view changes (history.replaceState) ------
+// The query keeps the original's keys in their order (config, date as given); any other part
+// (client, maxzoom, a typo) moves to the fragment, where the decoder does not look.
+function addressBar(camera) {
+  const scene = new Map(), hash = new URLSearchParams(location.hash.slice(1));
+  for (const { raw, key, value } of splitQuery(location.search)) {
+    if (!SCENE_KEYS.includes(key)) {
+      if (!hash.has(key)) hash.append(key, value === null ? "" : value);
+    } else if (value !== null && !scene.has(key)) {
+      scene.set(key, raw);
+    }
+  }
+  if (camera) {
+    scene.set("campos", "campos=" + encodePoint(worldToLatLonAlt(view.position)));
+    scene.set("lookat", "lookat=" + encodePoint(worldToLatLonAlt(view.target)));
+    scene.set("quality", "quality=" + String(quality));   // as QString::number: 2, 0.5
+  }
+  const search = SCENE_KEYS.filter((k) => scene.has(k)).map((k) => scene.get(k)).join("&");
+  const fragmentText = hash.toString();
+  return location.pathname + (search ? "?" + search : "") + (fragmentText ? "#" + fragmentText : "");
+}
 let urlTimer = null, urlLast = 0;
 function writeUrl() {
   urlTimer = null;
   urlLast = performance.now();
-  const params = new URLSearchParams(location.search);
-  params.set("campos", encodePoint(worldToLatLonAlt(view.position)));
-  params.set("lookat", encodePoint(worldToLatLonAlt(view.target)));
-  params.set("quality", String(quality));         // as QString::number: 2, 0.5
-  history.replaceState(history.state, "", location.pathname + "?" + params.toString() + location.hash);
+  history.replaceState(history.state, "", addressBar(true));
   exposed.urlState.written = (exposed.urlState.written || 0) + 1;
 }
 function scheduleUrl() {            // at most one replaceState per URL_THROTTLE_MS, the last one always
@@ -481,10 +526,13 @@ async function start() {
     quality = numberParam("quality", 0.5, 1e-3, 16);
     maxZoom = numberParam("maxzoom", 18, 0, 30);
     view = viewFromQuery(query);
+    const tidy = addressBar(false);                  // the page's own keys out of the query at once
+    if (tidy !== location.pathname + location.search + location.hash) history.replaceState(history.state, "", tidy);
     renderer = new Renderer(canvas);
     exposed.driver = renderer.driver();
     await applyUrlState();
     await tileMetadata();
+    Object.assign(exposed.settings, { quality, maxZoom });
     canvas.addEventListener("webglcontextlost", (e) => { e.preventDefault(); fail(new Error("the WebGL context was lost")); });
     await syncPrograms();
     if (fatal) return;

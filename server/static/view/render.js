@@ -274,6 +274,16 @@ export class Renderer {
     this.tiles.delete(key);
   }
 
+  // waits until the GPU has drawn everything issued so far: WebGL's finish() alone returns
+  // before the work is done in Chromium (measured: 0.1 ms for a 265 ms SwiftShader frame), a
+  // read-back of one canvas pixel waits for the draws it depends on
+  sync() {
+    const gl = this.gl;
+    gl.finish();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, this.syncPixel || (this.syncPixel = new Uint8Array(4)));
+  }
+
   // -- read-back for tests and tools --------------------------------------------------------------
   // the sky target: H rows of [r, g, b], row 0 at the bottom (GL order)
   readSky() {
