@@ -25,6 +25,8 @@ class RunPieces:
 
     def apply(self, unit: Unit) -> bool:
         """Fill ``unit``'s canonical text and used names from the pieces; False: it declined."""
+        if unit.line_positions:
+            return False   # its canonical text is the whole text
         lines = unit.lines
         define_at = set(unit.define_lines.values())
         parts = []

@@ -24,13 +24,14 @@ import os
 import re
 from dataclasses import dataclass
 
+from . import line_macros
 from .conditionals import ConditionalsMixin
 from .errors import LimitExceededError, PreprocessError, ShaderkitError, Site, UsageError
 from .expr import UNKNOWN, Macro, MacroTable, parse_define, tokenize
 from .includes import IncludesMixin
 from .origin import OriginMap
 from .paths import display_path
-from .source import LINE_MACRO, CodeSpan, FileScan, SourceCache
+from .source import CodeSpan, FileScan, SourceCache
 from .unit import LineDirective, Unit
 
 _CONDITIONALS = frozenset({"if", "ifdef", "ifndef", "elif", "else", "endif"})
@@ -170,6 +171,7 @@ class _Walk(ConditionalsMixin, IncludesMixin):
         self.unknown_depth = 0
         self.line_directives: list[LineDirective] = []
         self.line_numbering: dict[int, tuple[int, int]] = {}   # instance -> (0-based line, its number)
+        self.uncertain_numbering: set[int] = set()   # instances with a #line in an undecided group
         self.define_lines: dict[str, int] = {}
         self.probes: list[str] = []
         self.version: int | None = None
@@ -211,6 +213,8 @@ class _Walk(ConditionalsMixin, IncludesMixin):
     def _emit_rewritten(self, text: str, scan: FileScan, instance: int, d) -> None:
         """A directive we rewrote (``#elif`` -> ``#if``/``#else``): one line, mapped to ``d``."""
         self._sync_comment(False)
+        if text.startswith("#if"):
+            line_macros.kept_condition(self, d.rest)
         self.chunks.append([text])
         self.omap.add_source(instance, d.line + 1, 1)
         self._grow(len(text) + 1)
@@ -282,13 +286,19 @@ class _Walk(ConditionalsMixin, IncludesMixin):
             else:
                 break
         self._walk_file(scan, instance, start, inject_after)
+        defs = self.table.defs
+        line_names = None
+        if line_macros.SEEN in defs:   # for the edit path: the names a code edit must not use
+            line_names = line_macros.defined_names([scan] + [s for _, s in self.log_scans]) | set(
+                self.defines) | set(self.decided)
         return Unit(
             text="\n".join(itertools.chain.from_iterable(self.chunks)) + "\n",
             origin_map=self.omap, path=self.top, target=self.target, version=self.version,
             es=self.es, defines=dict(self.defines), files=self.files,
             tested=frozenset(self.table.tested), sources=self.sources,
             line_directives=tuple(self.line_directives), define_lines=self.define_lines,
-            probes=tuple(self.probes), decided=dict(self.decided))
+            probes=tuple(self.probes), decided=dict(self.decided), line_macros=line_names,
+            line_positions=line_macros.KEPT in defs, line_unknown=line_macros.UNSURE in defs)
 
     def _setup_macros(self, file_version, version_rest: str) -> None:
         known = self.version is not None
@@ -306,8 +316,11 @@ class _Walk(ConditionalsMixin, IncludesMixin):
             defs[name] = Macro(name, tuple(tokenize(value)), origin="define")
         for name, value in self.defines.items():
             defs[name] = Macro(name, tuple(tokenize(value)), origin="define")
+        if any(line_macros.body_reaches_line(m.body) for m in defs.values()):
+            defs[line_macros.SEEN] = line_macros.MARK
         for name in self.unknown:  # after -D: a caller may inject a value yet keep its branches
             defs[name] = UNKNOWN
+            defs[line_macros.DECLARED + name] = line_macros.MARK
 
     def _inject_defines(self) -> None:
         for name, value in self.defines.items():
@@ -324,15 +337,19 @@ class _Walk(ConditionalsMixin, IncludesMixin):
         add_source = self.omap.add_source
         limit = self.pp.limits.max_output_bytes
         active = True
+        # __LINE__ through macros (line_macros.py): whether one can be reached is an input of
+        # this file's walk (the expansion memo records it) and changes only at directives
+        self.log_names.append(line_macros.SEEN)
+        reach = line_macros.SEEN in self.table.defs
+        uses = scan.line_macro_lines
         for k in range(start, len(items)):
             it = items[k]
             if it.__class__ is CodeSpan:
                 if active:  # inlined _emit_source: this is the hot path
                     if it.starts_in_comment != self.out_in_comment:
                         self._sync_comment(it.starts_in_comment)
-                    uses = scan.line_macro_lines
-                    if uses and bisect.bisect_left(uses, it.start) < bisect.bisect_left(uses, it.end):
-                        chunks.append(self._numbered(scan, instance, it.start, it.end))
+                    if reach or uses and bisect.bisect_left(uses, it.start) < bisect.bisect_left(uses, it.end):
+                        chunks.append(line_macros.span_lines(self, scan, instance, it))
                     else:
                         chunks.append(lines[it.start:it.end])
                     add_source(instance, it.start + 1, it.end - it.start)
@@ -347,19 +364,15 @@ class _Walk(ConditionalsMixin, IncludesMixin):
                     active = not frames or frames[-1].taking
                 elif active:
                     self._directive(scan, instance, it)
+                reach = line_macros.SEEN in self.table.defs
             if k == inject_after:
                 self._inject_defines()
         if frames:
             raise PreprocessError(f"#{'if'} without #endif (the group starts here)", frames[-1].site)
 
-    def _numbered(self, scan: FileScan, instance: int, start: int, end: int) -> list[str]:
-        """Code lines with ``__LINE__`` written as the number the source means there."""
-        first, number = self.line_numbering.get(instance, (0, 1))
-        uses = set(scan.line_macro_lines)
-        return [LINE_MACRO.sub(str(number + k - first), scan.lines[k]) if k in uses else scan.lines[k]
-                for k in range(start, end)]
-
     def _keep(self, scan, instance, d) -> None:
+        if d.name in ("if", "elif"):   # kept for the driver to evaluate
+            line_macros.kept_condition(self, d.rest)
         self._emit_source(scan, instance, d.line, d.line + d.nlines, d.starts_in_comment, d.ends_in_comment)
 
     def _directive(self, scan: FileScan, instance: int, d) -> None:
@@ -377,6 +390,8 @@ class _Walk(ConditionalsMixin, IncludesMixin):
                     f"macro {macro.name} redefined with a different value (first defined by {where})",
                     site)
             self._set_macro(macro.name, macro)
+            if ("__LINE__" in d.rest or "##" in d.rest) and line_macros.body_reaches_line(macro.body):
+                self.table.defs[line_macros.SEEN] = line_macros.MARK
             self._keep(scan, instance, d)
         elif name == "undef":
             target = d.rest.strip()
@@ -398,6 +413,8 @@ class _Walk(ConditionalsMixin, IncludesMixin):
             if parts and parts[0].isdigit():
                 modern = self.es or (self.version or 110) >= 330
                 self.line_numbering[instance] = (d.line + d.nlines, int(parts[0]) + (0 if modern else 1))
+                if self.unknown_depth:   # numbers after it depend on the branch the driver takes
+                    self.uncertain_numbering.add(instance)
             self._sync_comment(False)
             neutral = [f"// {text}" if k == 0 else "//" for k, text in enumerate(scan.lines[d.line:d.line + d.nlines])]
             self._emit_injected(neutral, "#line, neutralised", instance, d.line + 1)

@@ -108,6 +108,10 @@ class Residual:
 
     def _parse(self) -> None:
         unit = self.unit
+        if unit.line_positions or unit.line_unknown:
+            # its __LINE__ numbers (or the driver's) need not be what a key's own walk writes
+            raise Undecidable(f"{unit.path}: __LINE__ reached through a macro that depends on "
+                              "the key, or left to the driver")
         scan = scan_text(unit.text, unit.path)
         lines = scan.lines
         axis_at = {line - 1: a for a, line in self.define_lines.items()}

@@ -4,8 +4,9 @@ A code-only edit (the same directives in the same order, the same comment states
 cannot change a walk's decisions, so the new flattened text is the old one with that file's
 code spans swapped for their new lines, and the origin map the old one with that file's
 source lines renumbered.  ``splice_unit`` does exactly that and returns None whenever it cannot
-be sure (``__LINE__`` in the file, a span emitted in part, a live ``#line`` in the text): the
-caller then walks the file again.  Property-tested equal to a fresh walk (test_splice.py).
+be sure (``__LINE__`` in the file, or a name of a macro that can reach it where one can, a span
+emitted in part, a live ``#line`` in the text): the caller then walks the file again.
+Property-tested equal to a fresh walk (test_splice.py).
 """
 
 from __future__ import annotations
@@ -41,6 +42,9 @@ def splice_unit(unit: Unit, path: str, old: FileScan, new: FileScan) -> Unit | N
     """``unit`` with ``path`` edited from ``old`` to ``new`` (same structure), or None."""
     if old.line_macro_lines or new.line_macro_lines or unit.line_directives:
         return None
+    names = unit.line_macros
+    if names is not None and (identifiers(old) | identifiers(new)) & names:
+        return None    # a use of a macro that may reach __LINE__: written per table (line_macros.py)
     omap = unit.origin_map
     mine = {k for k, inst in enumerate(omap.instances) if inst.path == path}
     if not mine:
@@ -103,7 +107,9 @@ def splice_unit(unit: Unit, path: str, old: FileScan, new: FileScan) -> Unit | N
     return Unit(text="\n".join(lines) + "\n", origin_map=fresh, path=unit.path,
                 target=unit.target, version=unit.version, es=unit.es, defines=dict(unit.defines),
                 files=files, tested=unit.tested, sources=sources, line_directives=(),
-                define_lines=define_lines, probes=unit.probes, decided=dict(unit.decided))
+                define_lines=define_lines, probes=unit.probes, decided=dict(unit.decided),
+                line_macros=unit.line_macros, line_positions=unit.line_positions,
+                line_unknown=unit.line_unknown)
 
 
 def _item_at(first_line: list[int], line0: int) -> int:

@@ -72,6 +72,12 @@ class Unit:
     define_lines: dict[str, int] = field(default_factory=dict)   # -D name -> output line
     probes: tuple[str, ...] = ()               # include candidates that did not exist
     decided: dict[str, str] = field(default_factory=dict)  # values that decided #ifs, not written
+    # __LINE__ through macros (line_macros.py): the names a code edit must not use to splice
+    # (None: no macro reaches __LINE__); the driver still evaluates one, so line positions are
+    # part of the program; a number depends on a macro an undecided group left unknown
+    line_macros: frozenset[str] | None = None
+    line_positions: bool = False
+    line_unknown: bool = False
 
     # -- line mapping --------------------------------------------------------------------
     def driver_line_to_output(self, line: int, source: int | None = None) -> int | None:
@@ -159,8 +165,11 @@ class Unit:
         """Tokens one space apart, one logical line each, no comments, unused defines dropped.
 
         Two units with equal canonical text compile to the same program; a comment-only
-        edit or an unused define does not change it.
+        edit or an unused define does not change it.  Where the driver still evaluates
+        ``__LINE__`` (``line_positions``) every line position counts: the text itself.
         """
+        if self.line_positions:
+            return self.text
         dead = {line for name, line in self.define_lines.items() if name not in self.effective_defines}
         lines = self.lines
         if dead:
@@ -181,6 +190,8 @@ class Unit:
         obj = omap.to_json_obj()
         obj["defines"] = dict(self.defines)
         obj["target"] = self.target
+        if self.line_positions:
+            obj["line_positions"] = True
         return obj
 
     @classmethod
@@ -211,5 +222,6 @@ class Unit:
         top = omap.instances[0].path if omap.instances else "<revision text>"
         defines = {str(k): str(v) for k, v in (obj.get("defines") or {}).items()}
         return cls(text, omap, top, obj.get("target"), version, es, defines, {}, frozenset(),
-                   sources=sources, line_directives=directives, define_lines=define_lines)
+                   sources=sources, line_directives=directives, define_lines=define_lines,
+                   line_positions=obj.get("line_positions") is True)
 

@@ -18,6 +18,7 @@ LINES = st.sampled_from([
     "#if A\nfloat ia{k};\n#endif", "#ifdef B\nfloat ib{k};\n#else\nfloat nb{k};\n#endif",
     "#if defined(A) && B > 1\nfloat ab{k};\n#endif", "#ifdef GL_ES\nprecision highp float;\n#endif",
     '#include "{lib}"', "/* multi\nline */", "#line 40",
+    "#undef H\n#define H (__LINE__ + A)", "int h{k} = H;", "#define AT(x) (x + __LINE__)", "int at{k} = AT(\nH);",
 ])
 SHARED = Preprocessor()  # lives across examples: files are rewritten, so replays must notice
 
@@ -47,7 +48,7 @@ def outcome(pp, path, defines, target):
     except ShaderkitError as err:
         return ("error", str(err))
     return (u.text, u.origin_map.to_json(), sorted(u.tested), u.files, u.line_directives,
-            sorted(set(u.probes)), sorted(u.sources))
+            sorted(set(u.probes)), sorted(u.sources), u.line_macros, u.line_positions, u.line_unknown)
 
 
 @pytest.mark.slow
