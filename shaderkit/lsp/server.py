@@ -3,8 +3,13 @@
 Diagnostics on open, change (debounced) and save come from the real compilers, for every
 program of the workspace's programs.toml whose reachable variants read the edited file, mapped
 to the file and line where they belong and published per file.  Compiles run in one worker
-thread (it owns the GL context); the event loop keeps answering navigation requests meanwhile.
+thread (it owns the GL context); the event loop keeps answering navigation requests meanwhile
+(references and hovers walk the sources in a second thread, on their own scan cache).
 Each result carries a sequence number: an older one never replaces a newer one.
+
+From ``initialized`` on, the compile thread resolves every program's reachable variants in the
+background (the cold cost of a first analysis), one variant at a time, giving way to any
+analysis as soon as one is waiting.
 """
 
 from __future__ import annotations
@@ -15,12 +20,21 @@ import logging
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
+from urllib.parse import urlparse
 
 from lsprotocol import types
 from pygls.lsp.server import LanguageServer
 from pygls.uris import from_fs_path, to_fs_path
 
+from ..compilers import CompilerSet
+from ..errors import ShaderkitError
+from ..preprocess import Preprocessor
+from ..source import SourceCache
+from ..variant_sets import ManifestSites
+from . import branches
 from . import navigation as nav
+from .graph import IncludeGraph, programs_reaching
+from .overlay import OverlayLoader
 from .workspace import DEFAULT_CAP, MANIFEST, Finding, Project, find_root, load_manifest_text
 
 log = logging.getLogger("shaderkit.lsp")
@@ -40,6 +54,7 @@ class ShaderkitLanguageServer(LanguageServer):
         self.debounce = debounce
         self.cap = cap
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="shaderkit-compile")
+        self.compilers = CompilerSet()                  # one GL context for every project (this thread's)
         self.projects: dict[str, Project] = {}          # used in the worker thread only
         self.generation: dict[str, int] = {}            # per document path
         self.tasks: dict[str, asyncio.Task] = {}
@@ -48,6 +63,13 @@ class ShaderkitLanguageServer(LanguageServer):
         self.published: set[str] = set()                # paths with diagnostics on the client
         self.uris: dict[str, str] = {}                  # canonical path -> the client's URI
         self.told: set[str] = set()                     # showMessage texts already shown
+        self.pending = 0                                # analyses waiting for or in the compile thread
+        self.closing = False                            # shutdown: the compile thread stops early
+        self.warming: set[str] = set()                  # roots with a warm-up job queued or running
+        # navigation (references, hovers) in its own thread, on its own scans of the buffers
+        self.nav_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="shaderkit-nav")
+        self.nav_loader = OverlayLoader()
+        self.nav_cache = SourceCache(self.nav_loader)
 
     # -- documents -----------------------------------------------------------------------
     def path_of(self, uri: str) -> str | None:
@@ -118,7 +140,7 @@ class ShaderkitLanguageServer(LanguageServer):
             await asyncio.sleep(self.poll)
 
     # -- checking ------------------------------------------------------------------------
-    def schedule(self, uri: str, saved: bool = False) -> None:
+    def schedule(self, uri: str, saved: bool = False, debounce: float | None = None) -> None:
         path = self.path_of(uri)
         if path is None:
             return
@@ -127,25 +149,32 @@ class ShaderkitLanguageServer(LanguageServer):
         old = self.tasks.pop(path, None)
         if old is not None and not old.done():
             old.cancel()
-        self.tasks[path] = asyncio.get_running_loop().create_task(self._check(path, gen, saved))
+        delay = self.debounce if debounce is None else debounce
+        self.tasks[path] = asyncio.get_running_loop().create_task(self._check(path, gen, saved, delay))
 
-    async def _check(self, path: str, gen: int, saved: bool) -> None:
-        await asyncio.sleep(self.debounce)
+    async def _check(self, path: str, gen: int, saved: bool, delay: float) -> None:
+        await asyncio.sleep(delay)
         if self.generation.get(path) != gen:
             return
         root = self.root_for(path)
         seq = next(self.seq)
         buffers = self.buffers()
         loop = asyncio.get_running_loop()
+        self.pending += 1   # a warm-up job gives way at its next step
         try:
+            # the default variants' findings are published at once, the analysed file included
+            # (an empty list tells the client it was checked)
             result = await loop.run_in_executor(self.pool, self._analyse, root, path, buffers, saved,
-                                                lambda a: loop.call_soon_threadsafe(self.apply, root, seq, a),
-                                                lambda: self.generation.get(path) != gen)
+                                                lambda a: loop.call_soon_threadsafe(self.apply, root, seq, a, path),
+                                                lambda: self.generation.get(path) != gen or self.closing)
         except Exception as err:
             log.exception("analysis of %s failed", path)
             self.window_log_message(types.LogMessageParams(types.MessageType.Error,
                                                            f"shaderkit: analysis of {path} failed: {err}"))
             return
+        finally:
+            self.pending -= 1
+            self.warm(root)
         self.apply(root, seq, result, path)
         if path.endswith(MANIFEST):   # every open file's programs may have changed
             for other in list(self.generation):
@@ -156,12 +185,66 @@ class ShaderkitLanguageServer(LanguageServer):
         """In the compile thread.  ``partial`` gets a copy of the default variants' findings."""
         project = self.projects.get(root)
         if project is None:
-            project = self.projects[root] = Project(root, cap=self.cap)
+            project = self.projects[root] = Project(root, cap=self.cap, compilers=self.compilers)
 
         def early(a):
             partial(replace(a, owners={k: list(v) for k, v in a.owners.items()}, logs=[]))
 
         return project.analyse(path, buffers, saved=saved, partial=early, stop=stop)
+
+    # -- the warm-up -------------------------------------------------------------------
+    def warm(self, root: str) -> None:
+        """Queue a warm-up job for ``root`` (unless one is queued, it is done, or an analysis waits)."""
+        project = self.projects.get(root)
+        if root in self.warming or self.pending or self.closing or (project is not None and project.warm_complete):
+            return
+        self.warming.add(root)
+        loop = asyncio.get_running_loop()
+        future = loop.run_in_executor(self.pool, self._warm, root, self.buffers())
+
+        def done(f):
+            self.warming.discard(root)
+            if f.cancelled() or f.exception() is not None:
+                if not f.cancelled():
+                    log.warning("warm-up of %s failed: %s", root, f.exception())
+                return
+            if not f.result():   # interrupted by an analysis: go on once it is done
+                self.warm(root)
+
+        future.add_done_callback(done)
+
+    def _warm(self, root: str, buffers: dict) -> bool:
+        project = self.projects.get(root)
+        if project is None:
+            project = self.projects[root] = Project(root, cap=self.cap, compilers=self.compilers)
+        return project.warm(buffers, lambda: self.pending > 0 or self.closing)
+
+    def warm_roots(self, params: types.InitializeParams | None) -> list[str]:
+        """Where to warm up: ``--root``; else the client's workspace folders (or root URI) that
+        hold a programs.toml, or whose direct subfolders do."""
+        if self.root:
+            return [os.path.realpath(self.root)]
+        folders = []
+        if params is not None:
+            folders = [f.uri for f in params.workspace_folders or ()] or \
+                      ([params.root_uri] if params.root_uri else []) or \
+                      ([from_fs_path(params.root_path)] if params.root_path else [])
+        found = []
+        for uri in folders:
+            if urlparse(uri).scheme != "file":
+                continue
+            folder = to_fs_path(uri)
+            if not folder or not os.path.isdir(folder):
+                continue
+            if os.path.isfile(os.path.join(folder, MANIFEST)):
+                found.append(os.path.realpath(folder))
+                continue
+            try:
+                subs = sorted(e.path for e in os.scandir(folder) if e.is_dir() and not e.name.startswith("."))
+            except OSError:
+                continue
+            found += [os.path.realpath(d) for d in subs if os.path.isfile(os.path.join(d, MANIFEST))][:2]
+        return list(dict.fromkeys(found))[:4]
 
     def apply(self, root: str, seq: int, result, path: str | None = None) -> None:
         """Take an analysis's findings (unless newer ones are there) and publish; ``path``, the
@@ -172,8 +255,6 @@ class ShaderkitLanguageServer(LanguageServer):
                 self.window_show_message(types.ShowMessageParams(
                     types.MessageType.Error, f"shaderkit: a compiler is unavailable, only preprocessing "
                                              f"errors are shown: {text}"))
-        for line in result.logs:
-            self.window_log_message(types.LogMessageParams(types.MessageType.Info, f"shaderkit: {line}"))
         if result.reset:
             for key in [k for k in self.owners if k[0] == root and k[1] not in result.owners]:
                 del self.owners[key]
@@ -183,6 +264,8 @@ class ShaderkitLanguageServer(LanguageServer):
                 continue   # a newer result is already there
             self.owners[(root, owner)] = (seq, findings)
         self.publish({path} if path else set())
+        for line in result.logs:   # after the diagnostics: "checked FILE" comes last
+            self.window_log_message(types.LogMessageParams(types.MessageType.Info, f"shaderkit: {line}"))
 
     def publish(self, force: set = frozenset()) -> None:
         groups: dict[str, dict[tuple, Finding]] = {}
@@ -225,6 +308,107 @@ class ShaderkitLanguageServer(LanguageServer):
                                 severity=SEVERITY.get(f.severity, types.DiagnosticSeverity.Error),
                                 source="shaderkit", related_information=related or None)
 
+    # -- navigation: in the nav thread, on its own scans of the buffers ----------------------
+    def _nav_sync(self, buffers: dict) -> None:
+        self.nav_loader.set_buffers(buffers)
+        self.nav_cache.resolutions.clear()
+
+    def _rel(self, path: str, roots) -> str:
+        return nav._rel(path, roots)
+
+    def references_of(self, path: str, line: int, buffers: dict, manifest, mtext: str, roots) -> list:
+        """Every ``#include`` of the file that ``line`` includes (on an ``#include`` line) or of
+        ``path`` itself (anywhere else), then the manifest lines of the programs that reach it."""
+        self._nav_sync(buffers)
+        graph = IncludeGraph(self.nav_cache, roots)
+        site = graph.site_at(path, line)
+        target = site.target if site is not None else path
+        if target is None:
+            return []
+        out = [types.Location(self.uri_of(s.path), types.Range(types.Position(s.line, s.start),
+                                                                types.Position(s.line, s.end)))
+               for s in graph.includers(target, buffers)]
+        if manifest is not None:
+            sites = ManifestSites(manifest.path, mtext)
+            lines = mtext.splitlines()
+            seen = set()
+            for name, stage, chain in programs_reaching(graph, manifest, target):
+                if name in seen:
+                    continue
+                seen.add(name)
+                # a stage file: the line naming it; an included file: the program's table
+                where = sites.key(("programs", name), stage) if not chain else sites.table(("programs", name))
+                n = max((where.line or 1) - 1, 0)
+                width = len(lines[n]) if n < len(lines) else 0
+                out.append(types.Location(self.uri_of(os.path.realpath(manifest.path)),
+                                          types.Range(types.Position(n, 0), types.Position(n, width))))
+        return out
+
+    def hover_of(self, path: str, line: int, character: int, buffers: dict, manifest, roots) -> str | None:
+        """On an ``#include`` line: who includes the file and which programs reach it; on a
+        conditional's line: the branch per variant set; on a word: the macro or axis."""
+        def rel(p):
+            return self._rel(p, roots)
+
+        self._nav_sync(buffers)
+        graph = IncludeGraph(self.nav_cache, roots)
+        site = graph.site_at(path, line)
+        if site is not None:
+            return self._include_hover(graph, site, buffers, manifest, rel)
+        parts = []
+        try:
+            scan = self.nav_cache.get(path)
+        except ShaderkitError:
+            scan = None
+        group = branches.group_at(scan, line) if scan is not None else None
+        if group is not None and manifest is not None:
+            oracle = branches.BranchOracle(Preprocessor([manifest.root], cache=self.nav_cache), manifest)
+            reach = programs_reaching(graph, manifest, path)
+            stages: dict[str, int] = {}
+            for name, _, _ in reach:
+                stages[name] = stages.get(name, 0) + 1
+            decisions = []
+            for name, stage, _ in reach:
+                program = manifest.programs[name]
+                for target in manifest.targets:
+                    d = oracle.decide(program, manifest.stage_path(program, stage), target, group)
+                    if stages[name] > 1:
+                        d.program = f"{name} ({stage})"
+                    decisions.append(d)
+            parts.append(branches.hover(group, decisions, manifest.scenes, rel))
+        text = self.nav_loader.text(path)
+        word = nav.word_at(text, line, character) if text is not None else None
+        if word is not None:
+            body = nav.hover_text(word, path, self.nav_loader.text, roots, manifest)
+            if body is not None:
+                parts.append(body)
+        return "\n\n---\n\n".join(parts) if parts else None
+
+    def _include_hover(self, graph, site, buffers: dict, manifest, rel) -> str:
+        quote = ('"', '"') if site.quoted else ("<", ">")
+        head = f"**`#include {quote[0]}{site.name}{quote[1]}`**"
+        if site.target is None:
+            return head + ": resolves to no file (the including file's folder for quoted names, then the roots)"
+        parts = [f"{head} \u2192 `{rel(site.target)}`"]
+        includers = graph.includers(site.target, buffers)
+        rows = [f"- {rel(s.path)}:{s.line + 1}" for s in includers[:12]]
+        if len(includers) > 12:
+            rows.append(f"- ... and {len(includers) - 12} more (find references lists them all)")
+        parts.append(f"Included by {len(includers)} `#include` line{'s' if len(includers) != 1 else ''}:\n"
+                     + "\n".join(rows))
+        if manifest is not None:
+            reach = programs_reaching(graph, manifest, site.target)
+            if reach:
+                rows = [f"- **{name}** ({stage}): " + " \u2192 ".join(
+                    [f"{rel(s.path)}:{s.line + 1}" for s in chain] + [rel(site.target)])
+                        for name, stage, chain in reach]
+                count = len(dict.fromkeys(n for n, _, _ in reach))
+                parts.append(f"Reached by {count} program{'s' if count != 1 else ''} (on some branch; hover an `#if` line for "
+                             "the variants that take it):\n" + "\n".join(rows))
+            else:
+                parts.append("No program of programs.toml includes it.")
+        return "\n\n".join(parts)
+
     def read_line(self, path: str, line: int) -> str | None:
         text = self.read(path)
         if text is None:
@@ -237,14 +421,24 @@ def create_server(root: str | None = None, debounce: float = 0.15, cap: int = DE
                   server_url: str | None = None, poll: float = 2.0) -> ShaderkitLanguageServer:
     server = ShaderkitLanguageServer(root, debounce, cap, server_url, poll)
 
+    @server.feature(types.INITIALIZE)
+    def initialize(ls: ShaderkitLanguageServer, params: types.InitializeParams):
+        ls.init_params = params
+
     @server.feature(types.INITIALIZED)
     async def initialized(ls: ShaderkitLanguageServer, params: types.InitializedParams):
         if ls.server_url and ls.remote_task is None:
             ls.remote_task = asyncio.get_running_loop().create_task(ls.watch_remote())
+        for folder in ls.warm_roots(getattr(ls, "init_params", None)):
+            ls.warm(folder)
+
+    @server.feature(types.SHUTDOWN)
+    def shutdown(ls: ShaderkitLanguageServer, params):
+        ls.closing = True   # a warm-up or analysis in the compile thread stops at its next step
 
     @server.feature(types.TEXT_DOCUMENT_DID_OPEN)
     async def did_open(ls: ShaderkitLanguageServer, params: types.DidOpenTextDocumentParams):
-        ls.schedule(params.text_document.uri)
+        ls.schedule(params.text_document.uri, debounce=0)   # no keystrokes to wait for
 
     @server.feature(types.TEXT_DOCUMENT_DID_CHANGE)
     async def did_change(ls: ShaderkitLanguageServer, params: types.DidChangeTextDocumentParams):
@@ -282,19 +476,27 @@ def create_server(root: str | None = None, debounce: float = 0.15, cap: int = DE
                 for p in places] or None
 
     @server.feature(types.TEXT_DOCUMENT_HOVER)
-    def hover(ls: ShaderkitLanguageServer, params: types.HoverParams):
+    async def hover(ls: ShaderkitLanguageServer, params: types.HoverParams):
         path = ls.path_of(params.text_document.uri)
-        text = ls.read(path) if path else None
-        if text is None:
-            return None
-        word = nav.word_at(text, params.position.line, params.position.character)
-        if word is None:
+        if path is None or ls.read(path) is None:
             return None
         manifest, _, roots = ls.manifest_for(path)
-        body = nav.hover_text(word, path, ls.read, roots, manifest)
+        pos = params.position
+        body = await asyncio.get_running_loop().run_in_executor(
+            ls.nav_pool, ls.hover_of, path, pos.line, pos.character, ls.buffers(), manifest, roots)
         if body is None:
             return None
         return types.Hover(types.MarkupContent(types.MarkupKind.Markdown, body))
+
+    @server.feature(types.TEXT_DOCUMENT_REFERENCES)
+    async def references(ls: ShaderkitLanguageServer, params: types.ReferenceParams):
+        path = ls.path_of(params.text_document.uri)
+        if path is None or ls.read(path) is None:
+            return None
+        manifest, mtext, roots = ls.manifest_for(path)
+        found = await asyncio.get_running_loop().run_in_executor(
+            ls.nav_pool, ls.references_of, path, params.position.line, ls.buffers(), manifest, mtext, roots)
+        return found or None
 
     @server.feature(types.TEXT_DOCUMENT_DOCUMENT_LINK)
     def document_link(ls: ShaderkitLanguageServer, params: types.DocumentLinkParams):

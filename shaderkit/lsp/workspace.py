@@ -8,7 +8,9 @@ Every method of ``Project`` runs in the server's one compile thread (which owns 
 
 from __future__ import annotations
 
+import hashlib
 import os
+import time
 from dataclasses import dataclass, field
 
 from ..check import error_diagnostic
@@ -19,6 +21,7 @@ from ..programs import Manifest
 from ..source import SourceCache
 from ..splice import code_only_edit
 from ..variants import VariantResolver
+from .graph import IncludeGraph, stage_roots
 from .overlay import MANIFEST, OverlayLoader, find_root, load_manifest_text  # noqa: F401
 
 STAGE_SUFFIXES = (".vert", ".frag", ".geom", ".comp")
@@ -74,6 +77,8 @@ class Project:
         self.resolver: VariantResolver | None = None
         self.pp = Preprocessor([self.root], cache=self.cache)
         self._done: dict = {}     # this analysis: ident -> (diagnostics, units) already compiled
+        self._unreported_reset = False   # a manifest reload that no analysis has reported yet
+        self.warm_complete = False       # every program's reachable variants resolved (``warm``)
 
     # -- state ---------------------------------------------------------------------------
     def _manifest_text(self) -> tuple[str | None, str | None]:
@@ -92,7 +97,8 @@ class Project:
     def sync(self, buffers: dict, saved=()) -> bool:
         """Take the editor's buffers (and files changed on disk); reload the manifest if it
         changed.  True: the manifest was reloaded (every program is new)."""
-        changed = self.loader.set_buffers(buffers) | {os.path.realpath(p) for p in saved}
+        changed = {p for p in self.loader.set_buffers(buffers) if self._differs(p)}
+        changed |= {os.path.realpath(p) for p in saved}
         old_scans = {p: self.cache.invalidate(p) for p in changed}
         self.cache.resolutions.clear()
         text, bad = self._manifest_text()
@@ -109,6 +115,8 @@ class Project:
                 self.manifest_error = ManifestError(f"cannot read {self.manifest_path}: {bad}",
                                                     Site(self.manifest_path, 1, 1))
             self.resolver = VariantResolver(self.manifest, self.pp) if self.manifest else None
+            self._unreported_reset = True
+            self.warm_complete = False
             return True
         changed.discard(self.manifest_path)
         if changed and self.resolver is not None:
@@ -116,6 +124,23 @@ class Project:
             keep = {p: old for p, old in old_scans.items() if old is not None and self._code_only(old, p)}
             self.resolver.invalidate_files(changed, keep_axis_scans=set(keep), old_scans=keep)
         return False
+
+    def _differs(self, path: str) -> bool:
+        """Whether a buffer that opened, closed or changed makes the resolved variants stale:
+        not when the variants read exactly these bytes (a file opened as it is on disk), so
+        what was resolved (the warm-up's work) stays."""
+        if self.resolver is None:
+            return True
+        for leaf in self.resolver.by_file.get(path, ()):
+            unit = self.resolver.units.get(leaf)
+            if unit is None or path not in unit.files:
+                return True   # a probe (the file was missing) or a dropped unit: redo
+            try:
+                data = self.loader.read(path)
+            except SourceReadError:
+                return True
+            return hashlib.sha1(data).hexdigest() != unit.files[path]
+        return True
 
     def _code_only(self, old_scan, path: str) -> bool:
         try:
@@ -128,8 +153,11 @@ class Project:
     def analyse(self, path: str, buffers: dict, *, saved: bool = False, partial=None, stop=None) -> Analysis:
         """``partial(analysis)``: called with the default variants' findings before the others are
         compiled; ``stop()``: true when a newer edit makes going on pointless."""
+        started = time.perf_counter()
         path = os.path.realpath(path)
-        out = Analysis(reset=self.sync(buffers, saved=[path] if saved else ()))
+        self.sync(buffers, saved=[path] if saved else ())
+        out = Analysis(reset=self._unreported_reset)
+        self._unreported_reset = False
         out.owners["manifest"] = []
         if self.manifest_error is not None:
             err = self.manifest_error
@@ -143,15 +171,19 @@ class Project:
                     self._check_program(name, out)
             return out
         if self.manifest is not None:
-            # first the default variants, published at once; then every reachable variant
-            first = self._programs_reading(path, out, defaults_only=True)
+            # only the programs whose include trees (any branch) hold the file can read it;
+            # first their default variants, published at once; then every reachable variant
+            only = self._candidates(path)
+            first = self._programs_reading(path, out, defaults_only=True, only=only)
             if first:
                 self._compile(first, out)
                 if partial is not None:
                     partial(out)
             if stop and stop():
                 return out
-            programs = self._programs_reading(path, out)
+            programs = self._programs_reading(path, out, only=only, stop=stop)
+            if stop and stop():
+                return out
         else:
             programs = {}
         if not programs:
@@ -159,12 +191,68 @@ class Project:
         else:
             out.owners[f"file {path}"] = []
             self._compile(programs, out, stop, focus=path)
+            if stop and stop():
+                return out
+        out.logs.append(f"checked {os.path.relpath(path, self.root)}: {out.compiled} distinct programs of "
+                        f"{len(programs)} program{'s' if len(programs) != 1 else ''} compiled in "
+                        f"{time.perf_counter() - started:.2f} s")
         return out
 
-    def _programs_reading(self, path: str, out: Analysis, defaults_only: bool = False) -> dict:
-        """{program: [(target, key, build or error)]} for the programs whose reachable variants read ``path``."""
+    def _candidates(self, path: str) -> set[str] | None:
+        """The programs whose stage files include ``path`` on some branch (the include graph,
+        as the preprocessor resolves it); None: every program (the graph could not be read)."""
+        try:
+            graph = IncludeGraph(self.cache, [self.root])
+            found = set()
+            for name, program in self.manifest.programs.items():
+                for stage in program.stages:
+                    top = self.loader.canonical(self.manifest.stage_path(program, stage))
+                    if path in graph.closure(top, stage_roots(self.manifest, self.root, top)):
+                        found.add(name)
+                        break
+            return found
+        except Exception:  # noqa: BLE001 - no shortcut then: resolve every program
+            return None
+
+    def warm(self, buffers: dict, stop) -> bool:
+        """Resolve every program's reachable variants ahead of the first edit (the cold cost of
+        an analysis), and make the GL context; between two resolves, return False as soon as
+        ``stop()`` (an analysis is waiting).  True: everything is resolved."""
+        self.sync(buffers)
+        if self.manifest is None or self.warm_complete:
+            self.warm_complete = True   # nothing (more) to resolve until the manifest changes
+            return True
+        try:
+            _ = self.compilers.mesa().ctx   # the one GL context, made in this (the compile) thread
+        except CompilerUnavailableError:
+            pass
+        work = []
+        for program in self.manifest.programs.values():   # the defaults first, then the rest
+            work += [(program, self.resolver.key(program), t) for t in self.manifest.targets]
+        for program in self.manifest.programs.values():
+            try:
+                keys = self.resolver.reachable_keys(program)
+            except ShaderSourceError:
+                continue
+            work += [(program, k, t) for t in self.manifest.targets for k in keys]
+        for program, key, target in work:
+            if stop():
+                return False
+            try:
+                self.resolver.resolve(key, target)
+            except ShaderSourceError:
+                pass
+        self.warm_complete = True
+        return True
+
+    def _programs_reading(self, path: str, out: Analysis, defaults_only: bool = False, only=None,
+                          stop=None) -> dict:
+        """{program: [(target, key, build or error)]} for the programs whose reachable variants
+        read ``path`` (of the programs ``only`` names, if given)."""
         found = {}
         for name, program in self.manifest.programs.items():
+            if only is not None and name not in only:
+                continue
             items, reads = [], False
             try:
                 keys = self.resolver.reachable_keys(program)
@@ -175,6 +263,8 @@ class Project:
             keys = [default] + ([] if defaults_only else [k for k in keys if k != default])
             for target in self.manifest.targets:
                 for key in keys:
+                    if stop and stop():
+                        return found
                     try:
                         build = self.resolver.resolve(key, target)
                     except ShaderSourceError as err:

@@ -62,11 +62,13 @@ class Client:
         self.lc = LanguageClient("shaderkit-test", "1")
         self.diagnostics: dict[str, list] = {}
         self.messages: list[str] = []
+        self.events: list[tuple[str, str]] = []   # ("diagnostics", uri) / ("log", message), in order
         self.changed = asyncio.Event()
 
         @self.lc.feature(types.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS)
         def _diags(params):
             self.diagnostics[params.uri] = params.diagnostics
+            self.events.append(("diagnostics", params.uri))
             self.changed.set()
 
         @self.lc.feature(types.WINDOW_SHOW_MESSAGE)
@@ -76,6 +78,8 @@ class Client:
         @self.lc.feature(types.WINDOW_LOG_MESSAGE)
         def _log(params):
             self.messages.append(params.message)
+            self.events.append(("log", params.message))
+            self.changed.set()
 
     async def start(self, root: Path, **kwargs):
         await self.lc.start_io(sys.executable, "cli.py", "lsp", "--debounce-ms", "50", *EXTRA, cwd=str(ROOT),
@@ -297,3 +301,260 @@ def test_reports_posted_to_a_running_serve_show_at_their_lines_marked_with_the_c
         EXTRA[:] = []
         httpd.shutdown()
         httpd.server_close()
+
+
+# -- issue 19 leftovers: references of include files, branches per variant set, the cold path --
+GRAPH_MANIFEST = """\
+targets = ["gl330", "es300"]
+
+[axes.QUALITY]
+values = [0, 1, 2]
+default = 1
+
+[axes.MODE]
+values = [0, 1]
+default = 0
+
+[toggles]
+MODE = "all"
+
+[sets.look.high]
+axes = { QUALITY = 2 }
+
+[sets.look.low]
+axes = { QUALITY = 0 }
+
+[programs.main]
+vertex = "screen.vert"
+fragment = "main.frag"
+axes = ["QUALITY", "MODE"]
+
+[programs.other]
+vertex = "screen.vert"
+fragment = "other.frag"
+axes = ["QUALITY"]
+
+[programs.plain]
+vertex = "screen.vert"
+fragment = "plain.frag"
+"""
+# no #version: each target's own (gl330, es300) is injected, so GL_ES differs per target
+ES = "#ifdef GL_ES\nprecision mediump float;\n#endif\n"
+GRAPH_FILES = {
+    "screen.vert": "void main() { gl_Position = vec4(0.0); }\n",
+    "main.frag": ES + """\
+out vec4 color;
+#include "lib.glsl"
+#if QUALITY == 2
+float q() { return 2.0; }
+#elif QUALITY == 0
+float q() { return 0.0; }
+#else
+float q() { return 1.0; }
+#endif
+#define SHARP 1
+#if SHARP
+float s() { return 1.0; }
+#endif
+#if MODE == 1
+float m() { return 1.0; }
+#endif
+void main() { color = vec4(shade() * q() * s()); }
+""",
+    "lib.glsl": '#include "util.glsl"\nfloat shade() {\n    return util();\n}\n',
+    "util.glsl": "float util() { return 0.5; }\n",
+    # an #include inside a comment is none (the build core's scan), one under an #if is one
+    "other.frag": ES + """\
+out vec4 color;
+/*
+#include "lib.glsl"
+*/
+// #include "lib.glsl"
+#if QUALITY == 2
+#include "lib.glsl"
+#endif
+void main() { color = vec4(1.0); }
+""",
+    "plain.frag": ES + "out vec4 color;\nvoid main() { color = vec4(0.0); }\n",
+}
+
+
+def _graph_project(tmp_path: Path) -> Path:
+    (tmp_path / "programs.toml").write_text(GRAPH_MANIFEST)
+    for name, text in GRAPH_FILES.items():
+        (tmp_path / name).write_text(text)
+    return tmp_path
+
+
+def _manifest_line(text: str) -> int:
+    return GRAPH_MANIFEST.splitlines().index(text)
+
+
+def _line(name: str, text: str) -> int:
+    """The 0-based line of ``name`` that starts with ``text`` (the last one)."""
+    return max(n for n, line in enumerate(GRAPH_FILES[name].splitlines()) if line.startswith(text))
+
+
+def test_references_of_an_include_file_list_its_includes_and_the_programs_that_reach_it(tmp_path):
+    root = _graph_project(tmp_path)
+    uri = {name: from_fs_path(str(root / name)) for name in (*GRAPH_FILES, "programs.toml")}
+
+    async def scenario():
+        c = Client()
+        await c.start(root)
+        try:
+            for name in ("main.frag", "lib.glsl", "util.glsl"):
+                c.open(root / name)
+
+            async def refs(name, line, character=0):
+                found = await c.lc.text_document_references_async(types.ReferenceParams(
+                    context=types.ReferenceContext(include_declaration=True),
+                    text_document=types.TextDocumentIdentifier(uri[name]), position=types.Position(line, character)))
+                return [(l.uri, l.range.start.line, l.range.start.character, l.range.end.character)
+                        for l in found or ()]
+
+            inc = _line("main.frag", '#include "lib.glsl"')
+            col = GRAPH_FILES["main.frag"].splitlines()[inc].index("lib.glsl")
+            lib_sites = [(uri["main.frag"], inc, col, col + len("lib.glsl")),   # not the commented ones:
+                         (uri["other.frag"], _line("other.frag", '#include "lib.glsl"'), col, col + len("lib.glsl"))]
+            programs = [(uri["programs.toml"], _manifest_line("[programs.main]")),
+                        (uri["programs.toml"], _manifest_line("[programs.other]"))]
+            on_include = await refs("main.frag", inc, 3)   # anywhere on the #include line: its file
+            assert on_include[:2] == lib_sites
+            assert [r[:2] for r in on_include[2:]] == programs      # plain does not reach lib.glsl
+            assert await refs("lib.glsl", 2, 8) == on_include       # anywhere in the included file
+            # transitively: util.glsl is included by lib.glsl, which main and other include
+            in_util = await refs("util.glsl", 0, 5)
+            assert in_util[0][:2] == (uri["lib.glsl"], 0) and [r[:2] for r in in_util[1:]] == programs
+            # a stage file: the manifest line naming it
+            assert [r[:2] for r in await refs("main.frag", inc + 2)] == \
+                [(uri["programs.toml"], _manifest_line('fragment = "main.frag"'))]
+
+            hover = await c.lc.text_document_hover_async(types.HoverParams(
+                types.TextDocumentIdentifier(uri["lib.glsl"]), types.Position(0, 12)))
+            text = hover.contents.value
+            assert "`util.glsl`" in text and "Included by 1 `#include` line" in text and "- lib.glsl:1" in text
+            assert f"**main** (fragment): main.frag:{inc + 1} \u2192 lib.glsl:1 \u2192 util.glsl" in text
+            other_inc = _line("other.frag", '#include "lib.glsl"') + 1
+            assert f"**other** (fragment): other.frag:{other_inc} \u2192 lib.glsl:1 \u2192 util.glsl" in text
+            assert "plain" not in text
+        finally:
+            await c.stop()
+
+    asyncio.run(scenario())
+
+
+def test_hover_on_a_conditional_tells_the_branch_per_variant_set_and_toggle(tmp_path):
+    root = _graph_project(tmp_path)
+    main = from_fs_path(str(root / "main.frag"))
+
+    async def scenario():
+        c = Client()
+        await c.start(root)
+        try:
+            c.open(root / "main.frag")
+
+            async def hover(line, character=1, uri=main):
+                h = await c.lc.text_document_hover_async(types.HoverParams(
+                    types.TextDocumentIdentifier(uri), types.Position(line, character)))
+                return h.contents.value if h else None
+
+            q = _line("main.frag", "#if QUALITY == 2")   # #if QUALITY == 2 / #elif QUALITY == 0 / #else
+            text = await hover(q)
+            assert "Reads the axis QUALITY" in text
+            assert "*program main, targets gl330, es300*" in text
+            assert f"- `look.high`: `#if` branch (line {q + 1})" in text
+            assert f"- `look.low`: `#elif` branch (line {q + 3})" in text
+            assert f"- no look set: `#else` branch (line {q + 5})" in text
+            assert await hover(q + 2) == text and await hover(q + 6) == text   # the #elif, the #endif
+
+            sharp = _line("main.frag", "#if SHARP")   # a source macro, no axis
+            text = await hover(sharp)
+            assert "Reads no variant axis: decided the same for every variant:" in text
+            assert f"- every variant: `#if` branch (line {sharp + 1})" in text
+
+            mode = _line("main.frag", "#if MODE == 1")   # a toggle
+            text = await hover(mode)
+            assert f"- MODE = 0 (toggle): no branch (skips to `#endif`, line {mode + 3})" in text
+            assert f"- MODE = 1 (toggle): `#if` branch (line {mode + 1})" in text
+
+            text = await hover(0)  # #ifdef GL_ES: decided per target, the same in every variant
+            assert "Reads no variant axis" in text and "(of each program and target)" in text
+            gl, es = text.index("target gl330*"), text.index("target es300*")
+            assert "no branch" in text[gl:es] and "`#ifdef` branch (line 1)" in text[es:]
+
+            # on an axis name, the axis's own hover follows the branches
+            text = await hover(q, GRAPH_FILES["main.frag"].splitlines()[q].index("QUALITY") + 1)
+            assert "`look.high`: `#if` branch" in text and "variant axis (injected define)" in text
+
+            # the other program reaches lib.glsl only under its own #if
+            other = from_fs_path(str(root / "other.frag"))
+            c.open(root / "other.frag")
+            oq = _line("other.frag", "#if QUALITY == 2")
+            text = await hover(oq, uri=other)
+            assert "*program other, targets gl330, es300*" in text
+            assert f"`look.high`: `#if` branch (line {oq + 1})" in text
+            assert f"no look set, `look.low`: no branch (skips to `#endif`, line {oq + 3})" in text
+        finally:
+            await c.stop()
+
+    asyncio.run(scenario())
+
+
+def test_first_open_publishes_the_default_variants_at_once_and_logs_the_full_check(tmp_path, gl_context,
+                                                                                     glslang_validator):
+    """The cold path: the default variants' diagnostics (an empty list when clean) come before the
+    other variants are resolved; an include only a variant set reaches is still checked."""
+    root = _graph_project(tmp_path)
+    main, util = from_fs_path(str(root / "main.frag")), from_fs_path(str(root / "util.glsl"))
+
+    async def scenario():
+        c = Client()
+        await c.start(root)
+        try:
+            c.open(root / "main.frag")
+            await c.wait_for(lambda: any("checked main.frag" in m for m in c.messages))
+            first = c.events.index(("diagnostics", main))
+            done = next(k for k, e in enumerate(c.events) if e[0] == "log" and "checked main.frag" in e[1])
+            assert first < done and not _errors(c.diagnostics[main])
+            assert "of 1 program compiled" in c.events[done][1]   # main only: plain cannot read it
+
+            # an unsaved error in a file that only QUALITY=2 (the look.high set) includes from other.frag,
+            # and every variant from main.frag
+            c.open(root / "util.glsl", "float util() { return 0.5 + util_missing; }\n")
+            await c.wait_for(lambda: any("util_missing" in d.message for d in _errors(c.diagnostics.get(util))))
+            await c.wait_for(lambda: any("checked util.glsl" in m for m in c.messages))
+            contexts = " ".join(d.message + " " + " ".join(r.message for r in d.related_information or ())
+                                for d in _errors(c.diagnostics[util]))
+            assert "program main" in contexts and "program other, variant QUALITY=2" in contexts
+        finally:
+            await c.stop()
+
+    asyncio.run(scenario())
+
+
+def test_warm_up_resolves_every_reachable_variant_and_gives_way(tmp_path):
+    from shaderkit.errors import CompilerUnavailableError
+    from shaderkit.lsp.workspace import Project
+
+    class NoGL:
+        def mesa(self):
+            raise CompilerUnavailableError("no GL here")
+
+    root = _graph_project(tmp_path)
+    project = Project(str(root), compilers=NoGL())
+    assert project.warm({}, stop=lambda: True) is False and not project.warm_complete
+    assert project.warm({}, stop=lambda: False) is True and project.warm_complete
+    units = len(project.resolver.units)
+    assert units > 0
+    # opening (and closing) a file as it is on disk keeps what was resolved
+    path = os.path.realpath(root / "util.glsl")
+    project.sync({path: GRAPH_FILES["util.glsl"]})
+    project.sync({})
+    assert len(project.resolver.units) == units
+    # changed on disk behind the server's back, then opened: what the old text gave goes
+    new = "float util() { return 0.25; }\n"
+    (root / "util.glsl").write_text(new)
+    project.sync({path: new})
+    assert len(project.resolver.units) < units
+    assert project._candidates(path) == {"main", "other"}
