@@ -558,3 +558,68 @@ def test_warm_up_resolves_every_reachable_variant_and_gives_way(tmp_path):
     project.sync({path: new})
     assert len(project.resolver.units) < units
     assert project._candidates(path) == {"main", "other"}
+
+
+def test_an_angle_log_posted_to_a_real_serve_shows_in_the_included_file(tmp_path):
+    """``--server`` against ``cli.py serve`` on loopback: a browser's ANGLE log (its recorded
+    format) posted for the served es300 text lands in the included file, marked with the client."""
+    import json
+    import re
+    import subprocess
+    import urllib.request
+
+    from tests.server.live_support import write_project
+
+    root = write_project(tmp_path / "shaders")
+    (root / "lib" / "leaf.glsl").write_text("#pragma once\n// leaf\nfloat leaf() { return undeclared_thing; }\n")
+    log_path = tmp_path / "serve.log"
+    with open(log_path, "w") as log:
+        serve = subprocess.Popen([sys.executable, "cli.py", "serve", "--root", str(root), "--port", "0",
+                                  "--variants", "defaults"], cwd=str(ROOT), stdout=log, stderr=subprocess.STDOUT)
+    try:
+        deadline, url = time.monotonic() + 60, None
+        while url is None and time.monotonic() < deadline and serve.poll() is None:
+            found = re.search(r"(http://127\.0\.0\.1:\d+)/", log_path.read_text())
+            url = found and found.group(1)
+            time.sleep(0.05)
+        assert url, log_path.read_text()
+        doc = json.loads(urllib.request.urlopen(url + "/manifest.json", timeout=10).read())
+        entry = doc["programs"]["main"]["variants"]["FOG=0,MODE=0"]["es300"]
+        text = urllib.request.urlopen(f"{url}/blob/{entry['stages']['fragment']}", timeout=10).read().decode()
+        n = next(k for k, line in enumerate(text.split("\n"), 1) if "undeclared_thing" in line)
+        report = {"client": "chromium-angle", "revision": doc["revision"], "program": "main", "target": "es300",
+                  "variant": "FOG=0,MODE=0", "stage": "fragment",
+                  "vendor": "Google Inc. (Google)",
+                  "renderer": "ANGLE (Google, Vulkan 1.3.0 (SwiftShader Device (Subzero)), SwiftShader driver)",
+                  "log": f"ERROR: 0:{n}: 'undeclared_thing' : undeclared identifier\n"
+                         f"ERROR: 0:{n}: 'return' : function return is not matching type:\n"}
+        req = urllib.request.Request(url + "/diagnostics", data=json.dumps(report).encode(), method="POST",
+                                     headers={"Content-Type": "application/json"})
+        mapped = json.loads(urllib.request.urlopen(req, timeout=10).read())
+        assert mapped["diagnostics"][0]["location"].startswith("lib/leaf.glsl:3")
+        leaf_uri = from_fs_path(str(root / "lib" / "leaf.glsl"))
+
+        async def scenario():
+            c = Client()
+            await c.start(root)
+            try:
+                c.open(root / "main.frag")
+                await c.wait_for(lambda: any("[chromium-angle]" in d.message for d in c.diagnostics.get(leaf_uri, ())))
+                d = next(d for d in c.diagnostics[leaf_uri] if "[chromium-angle]" in d.message)
+                assert d.range.start.line == 2 and "undeclared_thing" in d.message
+                assert "program main, variant FOG=0,MODE=0, target es300" in d.message
+            finally:
+                await c.stop()
+
+        EXTRA[:] = ["--server", url, "--root", str(root), "--poll-s", "0.2"]
+        try:
+            asyncio.run(scenario())
+        finally:
+            EXTRA[:] = []
+    finally:
+        serve.terminate()
+        try:
+            serve.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            serve.kill()
+            serve.wait()
