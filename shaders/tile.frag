@@ -13,6 +13,10 @@
 // with the normal normalised as the octahedral code does, ao 1, no shadow), mixed with the sky
 // buffer's row by the 300-600 km fade, as compose does. The frame draws the sky first (compose's
 // FORWARD_SHADING variant), then the tiles front to back with the depth test on.
+// No data: terrain whose heights were extrapolated over nodata or clamped beyond the DEM's edge is
+// not drawn, in every mode (the G-buffer keeps the sky there; the sky buffer shows the ground):
+// desktop GL clips it in the vertex stage (tile_geometry.glsl); GLSL ES discards here where the
+// interpolated var_nodata exceeds 0.5 (the same cut).
 // Curtains (CURTAIN_MODE): 2 paints curtain fragments red (no overlay), 3 discards every
 // non-curtain fragment. The original returned early in mode 2 and for wireframe_mode 2
 // (white) without writing the other targets; here they are always written.
@@ -73,6 +77,9 @@ uniform lowp sampler2D ortho_texture;
 
 in highp vec3 var_pos_cws;
 in highp vec2 var_uv;
+#ifdef GL_ES
+in highp float var_nodata;
+#endif
 #if NORMAL_MODE == 1
 in highp vec3 var_normal;
 #endif
@@ -96,6 +103,9 @@ layout(location = 3) out highp uint texout_depth;
 #endif
 
 void main() {
+#ifdef GL_ES
+    if (var_nodata > 0.5) discard;  // no data (ES has no gl_ClipDistance: tile_geometry.glsl)
+#endif
 #if CURTAIN_MODE == 3
     if (is_curtain == 0.0) discard;
 #endif

@@ -4,6 +4,8 @@
 // position with camera.view_proj and hands the fragment stage what it needs:
 //   var_pos_cws   camera-relative position; var_uv ortho texture coordinates
 //   var_normal    NORMAL_MODE 1 only: per-vertex central-difference normal (interpolated)
+//   var_nodata    GLSL ES only: 1 where the vertex's height rests on no data, 0 on data
+//                 (tile.frag discards above 0.5; desktop GL clips instead: tile_geometry.glsl)
 //   is_curtain    CURTAIN_MODE 2, 3 only: 1 on curtain vertices, 0 on the surface
 //   vertex_color  OVERLAY_MODE 4, 5 only, flat (provoking vertex): hash of gl_VertexID (4),
 //                 the vertex's raw height bytes (R, G, 0) = (raw >> 8, raw & 255, 0) / 255 (5)
@@ -29,6 +31,9 @@
 
 out highp vec3 var_pos_cws;
 out highp vec2 var_uv;
+#ifdef GL_ES
+out highp float var_nodata;
+#endif
 #if NORMAL_MODE == 1
 out highp vec3 var_normal;
 #endif
@@ -46,6 +51,9 @@ void main() {
     TileVertex v = tile_vertex(gl_VertexID);
     var_pos_cws = v.position;
     var_uv = v.uv;
+#ifdef GL_ES
+    var_nodata = v.nodata;
+#endif
 #if NORMAL_MODE == 1
     var_normal = tile_vertex_normal(v);
 #endif

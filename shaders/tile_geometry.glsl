@@ -18,9 +18,21 @@
 // tile's N x N inside a one-texel apron holding the neighbouring tiles' next row/column
 // (terrain/apron.py), so the border normals see both tiles; the positions read the inner N x N
 // only (unchanged), the normals reach one texel into the apron.  Told apart by textureSize.
+// No data: the G channel is 1 where the tile's own sample rests on no data (heights extrapolated
+// over nodata or clamped beyond the DEM's edge: TileData.valid False), 0 where it is valid; an
+// R16UI texture (every tile with all samples valid, the browser viewer's tiles) reads G = 0, the
+// GL / ES rule for missing components, so it needs no second channel. TileVertex.nodata carries
+// the flag, and the surface is cut where its linear interpolation crosses 0.5 (a straight cut
+// half a cell beyond the last valid row, column or sample; curtains follow their border vertex):
+// desktop GL (gl330): tile_vertex writes gl_ClipDistance[0] = 0.5 - nodata, so the rasteriser
+// never sees the part over no data (the renderer enables GL_CLIP_DISTANCE0 around tile draws:
+// passes_geometry.TileDrawer; no fragment discard, which costs the depth test's early write);
+// GLSL ES 3.00 has no gl_ClipDistance: the stages pass nodata on (tile.vert, shadowmap.vert)
+// and the fragment stages discard above 0.5 instead (the same cut).
 //
 // Uniforms: tile_bounds (xmin, ymin, xmax, ymax relative to the camera, metres),
-//           height_texture (usampler2D, R16UI, N x N or (N + 2) x (N + 2) with the apron, NEAREST).
+//           height_texture (usampler2D, R16UI or RG16UI with the no-data flag in G, N x N or
+//                           (N + 2) x (N + 2) with the apron, NEAREST).
 // Defines read:
 //   CURTAIN_MODE        int  default 1   0 off, 1 normal, 2 highlight, 3 hide non-curtain
 //                                        (only 0 vs. 1..3 matters here)
@@ -56,6 +68,7 @@ struct TileVertex {
     highp vec2 uv;             // (col, row) / (N - 1), for the ortho texture
     highp float height_scale;  // world z per raw height unit: 0.125 / cos(lat)
     highp float is_curtain;    // 1.0 for curtain vertices, else 0.0
+    highp float nodata;        // 1.0 where the height sample rests on no data, else 0.0
 };
 
 // 1 / cos(lat) at Web Mercator y: lat = gd(y pi / S) and sec(gd(x)) = cosh(x), so exp's few ulps
@@ -69,10 +82,15 @@ highp int tile_height_apron() {
     return clamp((textureSize(height_texture, 0).x - TILE_EDGE_VERTICES) / 2, 0, 1);
 }
 
+// the tile's own texel at (col, row) of the N x N grid, clamped to it: r raw height, g no-data flag
+highp uvec4 tile_height_texel(highp ivec2 texel) {
+    return texelFetch(height_texture, clamp(texel, ivec2(0), ivec2(TILE_EDGE_VERTICES - 1))
+                                      + ivec2(tile_height_apron()), 0);
+}
+
 // the tile's own sample at (col, row) of the N x N grid, clamped to it (positions)
 highp uint tile_height_raw(highp ivec2 texel) {
-    return texelFetch(height_texture, clamp(texel, ivec2(0), ivec2(TILE_EDGE_VERTICES - 1))
-                                      + ivec2(tile_height_apron()), 0).r;
+    return tile_height_texel(texel).r;
 }
 
 // a sample for the normals: may reach one texel beyond the grid, into the apron (the
@@ -119,7 +137,12 @@ TileVertex tile_vertex(highp int vertex_id) {
     v.position.x = float(v.texel.x) * quad_size.x + tile_bounds.x;
     v.position.y = float(TILE_EDGE_VERTICES - 1 - v.texel.y) * quad_size.y + tile_bounds.y;
     v.height_scale = 0.125 * tile_sec_lat(v.position.y + camera.position.y);
-    v.position.z = float(tile_height_raw(v.texel)) * v.height_scale - camera.position.z;
+    highp uvec4 texel = tile_height_texel(v.texel);
+    v.position.z = float(texel.r) * v.height_scale - camera.position.z;
+    v.nodata = texel.g != 0u ? 1.0 : 0.0;
+#ifndef GL_ES
+    gl_ClipDistance[0] = 0.5 - v.nodata;  // the no-data cut (see above); ES: discard in the fragment stage
+#endif
 #if CURTAIN_MODE != 0
     if (curtain) {
         highp float curtain_height = conf.curtain_settings.z;

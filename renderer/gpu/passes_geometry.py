@@ -23,6 +23,7 @@ from shaderkit.renderer.terrain.tilesource import fetch_all
 
 TEXTURE_UNIT_HEIGHT = 0
 TEXTURE_UNIT_ORTHO = 1
+GL_CLIP_DISTANCE0 = 0x3000  # tile_geometry.glsl's no-data cut (gl_ClipDistance[0])
 
 
 def surface_quads(n: int) -> list[int]:
@@ -57,6 +58,13 @@ class TileTextures:
     ``apron`` False, 65 x 65 as the original (clamped, one-sided differences at the borders); the
     shader tells the two apart by the texture's size.  ``neighbour_fetches``: neighbour tiles
     asked of the source for the uploads so far (the sources cache them).
+
+    No data: a tile with a ``valid`` mask (heights extrapolated over nodata or beyond the DEM's
+    edge) gets an RG16UI texture whose G channel is 1 where its own sample is not valid (the
+    apron ring copies the tile's edge); tile_geometry.glsl reads G and clips the surface over no
+    data (gl_ClipDistance[0]: TileDrawer enables GL_CLIP_DISTANCE0).  Every other tile stays
+    R16UI, whose G reads 0 (the GL and ES rule for missing components): all valid, as in the
+    browser viewer's R16UI tiles.
     """
 
     def __init__(self, ctx, capacity: int = 512, source=None, *, apron: bool = True):
@@ -111,7 +119,9 @@ class TileTextures:
             self._items.move_to_end(data.tile)
             return item
         raw = self.heights(data, known)
-        heights = self.ctx.texture((raw.shape[1], raw.shape[0]), 1, raw.tobytes(), dtype="u2")
+        texels = with_nodata_channel(raw, data.valid)
+        heights = self.ctx.texture((raw.shape[1], raw.shape[0]), texels.shape[2] if texels.ndim == 3 else 1,
+                                   texels.tobytes(), dtype="u2")
         heights.filter = (moderngl.NEAREST, moderngl.NEAREST)
         heights.repeat_x = heights.repeat_y = False
         albedo = tile_albedo(data)
@@ -137,6 +147,23 @@ class TileTextures:
         self._items.clear()
 
 
+def with_nodata_channel(raw: np.ndarray, valid: np.ndarray | None) -> np.ndarray:
+    """The height texture's texels: ``raw`` (R16UI) when every sample is valid, else (H, W, 2)
+    uint16 (RG16UI): R the heights, G 1 where the tile's own sample rests on no data, 0 where it
+    is valid.  ``valid``: the tile's N x N mask (row 0 = north); a texture with the apron is
+    (N + 2) x (N + 2) and its ring takes the nearest edge sample's flag."""
+    if valid is None:
+        return raw
+    nodata = (~np.asarray(valid, dtype=bool)).astype(np.uint16)
+    nodata = square_heights(nodata)
+    pad = (raw.shape[0] - nodata.shape[0]) // 2
+    if pad < 0 or raw.shape[0] - nodata.shape[0] != 2 * pad or raw.shape[0] != raw.shape[1]:
+        raise ValueError(f"valid mask {np.shape(valid)} does not fit height texels {raw.shape}")
+    if pad:
+        nodata = np.pad(nodata, pad, mode="edge")
+    return np.ascontiguousarray(np.stack([raw, nodata], axis=-1))
+
+
 def relative_bounds(tile: TileId, camera_position) -> tuple[float, float, float, float]:
     """Tile bounds minus the camera, in float64 before the GPU's float32."""
     b = tile_bounds(tile)
@@ -145,7 +172,13 @@ def relative_bounds(tile: TileId, camera_position) -> tuple[float, float, float,
 
 
 class TileDrawer:
-    """Draws a list of tiles with one program handle (geometry or shadow pass)."""
+    """Draws a list of tiles with one program handle (geometry or shadow pass).
+
+    GL_CLIP_DISTANCE0 is on while the tiles draw (and off after, as the screen passes write no
+    clip distance): tile_geometry.glsl's gl_ClipDistance[0] cuts the surface over no data.
+    ``clip_nodata`` False leaves it off, for programs that write no clip distance (the GLSL ES
+    texts, which discard instead, drawn on desktop GL by a test).
+    """
 
     def __init__(self, ctx, textures: TileTextures):
         self.ctx = ctx
@@ -154,6 +187,7 @@ class TileDrawer:
         self.index_buffer = ctx.buffer(self.indices.tobytes())
         self.index_size = self.indices.dtype.itemsize
         self.draws = 0
+        self.clip_nodata = True
 
     def draw(self, handle, tiles: list[TileData], camera_position, limit: int | None = None) -> int:
         import moderngl
@@ -164,16 +198,21 @@ class TileDrawer:
         bounds = program.get("tile_bounds", None)
         tile_id = program.get("tile_id", None)
         count = 0
-        for data in tiles[:limit]:
-            heights, ortho, _ = self.textures.get(data)
-            heights.use(TEXTURE_UNIT_HEIGHT)
-            ortho.use(TEXTURE_UNIT_ORTHO)
-            if bounds is not None:
-                bounds.value = relative_bounds(data.tile, camera_position)
-            if tile_id is not None:
-                tile_id.value = (data.tile.x, data.tile.y, data.tile.z)
-            vao.render(moderngl.TRIANGLE_STRIP)
-            count += 1
+        if self.clip_nodata:
+            self.ctx.enable_direct(GL_CLIP_DISTANCE0)
+        try:
+            for data in tiles[:limit]:
+                heights, ortho, _ = self.textures.get(data)
+                heights.use(TEXTURE_UNIT_HEIGHT)
+                ortho.use(TEXTURE_UNIT_ORTHO)
+                if bounds is not None:
+                    bounds.value = relative_bounds(data.tile, camera_position)
+                if tile_id is not None:
+                    tile_id.value = (data.tile.x, data.tile.y, data.tile.z)
+                vao.render(moderngl.TRIANGLE_STRIP)
+                count += 1
+        finally:
+            self.ctx.disable_direct(GL_CLIP_DISTANCE0)
         self.draws += count
         return count
 

@@ -120,6 +120,27 @@ def embedded_pipeline(gl_context, shared_cache, embedded_source):
     pipeline.release()  # leaves the session cache alone
 
 
+class MasksDropped:
+    """A tile source with every ``valid`` mask dropped: its tiles upload as R16UI (G reads 0, all
+    valid), so the heights clamped beyond a DEM's edge are drawn again, as before issue 15 item
+    3b cut them (test_data_edge; scenes that need terrain reaching far past the small embedded DEM)."""
+
+    def __init__(self, source):
+        self.source = source
+        self.coverage = source.coverage
+        self.max_zoom = source.max_zoom
+        self.name = source.name
+
+    def fetch(self, tile):
+        from shaderkit.renderer.terrain.tiledata import TileData
+
+        data = self.source.fetch(tile)
+        return TileData(data.tile, data.height_rgb, data.ortho, None)
+
+    def height_range(self, tile):
+        return self.source.height_range(tile)
+
+
 def default_camera(size=SMALL):
     from shaderkit.renderer.scene.presets import DEFAULT_PRESET, preset_camera
 

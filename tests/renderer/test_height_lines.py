@@ -19,6 +19,10 @@ from .pipeline_support import gl_ok, shared_cache  # noqa: F401  (fixtures)
 
 LAT0, LON0, CELL = 47.0, 11.0, 0.0001
 ROWS, COLS = 240, 260
+# columns added west / east of the 260 (the same formula): the view spans -203 .. 2003 m east of
+# LON0, the 260 columns 0 .. 1983 m; beyond a DEM's edge nothing is drawn (issue 15, item 3b)
+# where the clamped heights used to fill the frame's sides
+PAD_W, PAD_E = 30, 10
 SHORE_M, A, THETA = 400.0, 0.0008, math.radians(25.0)
 SIZE = (256, 256)
 M_PER_DEG_LON = 6378137.0 * math.pi / 180.0 * math.cos(math.radians(LAT0))
@@ -27,11 +31,11 @@ M_PER_DEG_LON = 6378137.0 * math.pi / 180.0 * math.cos(math.radians(LAT0))
 def synthetic_dem():
     from shaderkit.renderer.terrain.dem import DemRaster
 
-    east = (np.arange(COLS) + 0.5) * CELL * M_PER_DEG_LON
+    east = (np.arange(-PAD_W, COLS + PAD_E) + 0.5) * CELL * M_PER_DEG_LON
     north = (ROWS / 2 - 0.5 - np.arange(ROWS))[:, None] * CELL * M_PER_DEG_LON / math.cos(math.radians(LAT0))
     e = east[None, :] * math.cos(THETA) + north * math.sin(THETA)
     heights = np.where(e < SHORE_M, 500.0, 500.0 + A * (e - SHORE_M) ** 2).astype(np.float32)
-    return DemRaster(heights, LON0, LAT0 + ROWS * CELL / 2, CELL, CELL, "synthetic parabola")
+    return DemRaster(heights, LON0 - PAD_W * CELL, LAT0 + ROWS * CELL / 2, CELL, CELL, "synthetic parabola")
 
 
 @pytest.fixture(scope="module")

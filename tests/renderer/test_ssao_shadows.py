@@ -65,18 +65,29 @@ def test_cascade_skipping_draws_fewer_cascades_top_down(gl_ok, embedded_pipeline
     assert np.array_equal(full.image, skip.image)  # the skipped cascades were never looked up
 
 
-def test_far_fix_changes_only_pixels_beyond_the_last_cascades_fade_start(gl_ok, embedded_pipeline):
+def test_far_fix_changes_only_pixels_beyond_the_last_cascades_fade_start(gl_ok, gl_context, shared_cache,  # noqa: F811
+                                                                        embedded_source):  # noqa: F811
     """The original fades the term to shadowed from the last cascade's middle (55 km view depth)
-    to its far plane (100 km) and shadows all beyond; the fix fades to lit and lights beyond."""
+    to its far plane (100 km) and shadows all beyond; the fix fades to lit and lights beyond.
+    The scene needs terrain on both sides of 55 .. 100 km, more than the embedded DEM's ~40 km:
+    its masks are dropped, so the heights clamped beyond its edge are drawn as before (the
+    renderer cuts them since issue 15, item 3b)."""
+    from shaderkit.renderer.gpu.pipeline import Pipeline
     from shaderkit.renderer.scene.camera import Camera
+
+    from .pipeline_support import MasksDropped
 
     target = np.asarray(default_camera().target, dtype=np.float64)
     eye = target + (-70000.0, -70000.0, 9000.0)  # the DEM spans ~40 km: its far half lies past 100 km
     camera = Camera(eye, target, SMALL, 60.0)
     base = _settings(csm=True, shadow_map_size=256, sun_light_dir=LOW_SUN)
-    original = embedded_pipeline.render(camera, base)
-    pos = embedded_pipeline.targets.gbuffer.read_all("position")
-    fixed = embedded_pipeline.render(camera, base.replace(csm_far_fix=True))
+    pipeline = Pipeline(gl_context, MasksDropped(embedded_source), cache=shared_cache)
+    try:
+        original = pipeline.render(camera, base)
+        pos = pipeline.targets.gbuffer.read_all("position")
+        fixed = pipeline.render(camera, base.replace(csm_far_fix=True))
+    finally:
+        pipeline.release()
     depth = -(pos[..., :3].astype(np.float64) @ camera.view_rotation()[:3, :3].T)[..., 2]
     changed = (original.image != fixed.image).any(axis=-1)
     from shaderkit.renderer.gpu.shadows import CASCADE_PLANES
