@@ -316,9 +316,10 @@ def throughput(seconds: float, clients: int) -> dict:
 
 
 # -- entry point -----------------------------------------------------------------------------
-def republish(edits: int, variants: str = "used") -> dict:
+def republish(edits: int, variants: str = "used", format: str = "matrix") -> dict:
     """The project's own shaders under the server's build, ``variants`` "used" (the default
-    sets) or "all" (the full matrix, published as the matrix bundle): a code-only edit and a
+    sets) or "all" (the full matrix), ``format`` "matrix" (the default: residuals and a variant
+    table) or "texts" (every variant's texts: the baseline): a code-only edit and a
     directive edit of ``encoder.glsl``, which every stage that decodes normals includes.  Each
     edit is a new snapshot, as the watcher hands over; timed: snapshot read + build (what
     stands between the debounce and the publish) and the manifest's encoding (the first
@@ -340,7 +341,7 @@ def republish(edits: int, variants: str = "used") -> dict:
             return read_snapshot(root, extensions=config.extensions, max_file_bytes=config.max_file_bytes,
                                  max_tree_bytes=config.max_tree_bytes, max_files=config.max_files)
 
-        builder = SnapshotBuilder(variants=variants)
+        builder = SnapshotBuilder(variants=variants, format=format)
         store = RevisionStore(root)
 
         def publish() -> tuple[float, float, object]:
@@ -354,7 +355,7 @@ def republish(edits: int, variants: str = "used") -> dict:
             return built - start, time.perf_counter() - built, (result, size)
 
         build_s, _, (first, size) = publish()
-        out = {"variants_mode": variants, "cold_build_s": round(build_s, 3), "manifest_bytes": size,
+        out = {"variants_mode": variants, "format": format, "cold_build_s": round(build_s, 3), "manifest_bytes": size,
                "variants": sum(sum(bundle_counts(p).values()) for p in first.programs.values()),
                "texts": len(first.blobs)}
         path = os.path.join(root, "encoder.glsl")
@@ -400,6 +401,7 @@ def main(argv) -> int:
                              and lp["torn"] == 0 and lp["in_order"])}
     if args.project_edits:
         out["project_republish"] = republish(args.project_edits)
+        out["project_republish_texts"] = republish(args.project_edits, "used", "texts")   # the baseline
         out["project_republish_all"] = republish(args.project_edits, "all")
     if not args.skip_throughput:
         out["throughput"] = throughput(args.seconds, args.clients)
@@ -418,7 +420,9 @@ def _print(out: dict) -> None:
         for stage, s in res["stages"].items():
             if s.get("n"):
                 print(f"  {stage:20} p50 {s['p50_ms']:7.1f} ms  p95 {s['p95_ms']:7.1f} ms  max {s['max_ms']:7.1f} ms")
-    for key, label, goal in (("project_republish", "default sets", 200), ("project_republish_all", "--variants all", 1000)):
+    for key, label, goal in (("project_republish", "default sets", 200),
+                             ("project_republish_texts", "default sets, --format texts (baseline)", 200),
+                             ("project_republish_all", "--variants all", 1000)):
         r = out.get(key)
         if not r:
             continue

@@ -174,6 +174,7 @@ def cmd_serve(args) -> int:
 
     return run(ServerConfig(root=_root(args), host=args.host, port=args.port,
                             debounce_ms=args.debounce_ms, variants=_served_variants(args.variants),
+                            format=args.format,
                             allowed_origins=DEFAULT_ORIGINS + tuple(args.allow_origin),
                             allowed_hosts=tuple(args.allow_host),
                             max_connections=args.max_connections,
@@ -262,6 +263,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variants", default="used",
                    metavar="used|all|defaults|SET[,SET]|FILE",
                    help="which variants each revision resolves: " + VARIANTS_HELP + " (default: used)")
+    p.add_argument("--format", choices=("matrix", "texts"), default="matrix",
+                   help="matrix (default): one residual text per stage and a variant table, clients set "
+                        "the define lines (republishes in tens of ms); texts: every variant's flattened "
+                        "texts, as cli.py build writes them")
     p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                    help="another web origin that may read (CORS) and post diagnostics, e.g. "
                         "https://app.example or http://devbox:* (repeatable; loopback ones always may)")

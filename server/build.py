@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from shaderkit.build import select_keys
 from shaderkit.bundle import bundle_document, variant_name
 from shaderkit.matrix import Matrix
-from shaderkit.matrix_bundle import matrix_document
+from shaderkit.matrix_bundle import ResidualUnavailable, matrix_document
 from shaderkit.errors import IncludeNotFoundError, ShaderkitError, ShaderSourceError, Site
 from shaderkit.preprocess import Preprocessor
 from shaderkit.programs import Manifest, ManifestError, parse_manifest
@@ -50,9 +50,10 @@ class BuildResult:
 
 class SnapshotBuilder:
     def __init__(self, manifest_rel: str = "programs.toml", variants="used",
-                 max_errors: int = 20, max_file_bytes: int = 4 * 1024 * 1024):
+                 max_errors: int = 20, max_file_bytes: int = 4 * 1024 * 1024, format: str = "matrix"):
         self.manifest_rel = manifest_rel
         self.variants = variants
+        self.format = format                # "matrix" (residuals + a variant table) or "texts"
         self.max_errors = max_errors
         self.cache = SourceCache(MemoryLoader({}), max_file_bytes=max_file_bytes)
         self.resolver: VariantResolver | None = None
@@ -97,22 +98,21 @@ class SnapshotBuilder:
         if self.resolver is None:
             self.resolver = VariantResolver(manifest, Preprocessor([snap.root], cache=self.cache))
         self.resolver.manifest = manifest   # memos are keyed by file and values, not program
-        if self.variants == "all":
-            return self._build_matrix(snap, manifest, changed)
-        builds, errors, seen = {}, [], set()
-        source = snap.files[self.manifest_rel]
-        if self.keys_source != source:      # the selection's keys: the manifest decides them
-            self.keys, self.keys_source = {}, source
+        if self.format == "matrix" and self.variants == "all":
+            return self._build_matrix(snap, manifest, changed, None)
+        selection, errors = self._selection(snap, manifest)
+        if self.format == "matrix" and not errors:
+            result = self._build_matrix(snap, manifest, changed, {
+                name: [k.defines for k in keys] for name, keys in selection.items()})
+            if result is not None:
+                return result
+            # a stage that has no residual: this revision key by key (its errors mapped, or
+            # its texts served)
+        builds, seen = {}, set()
         for program in manifest.programs.values():
-            keys = self.keys.get(program.name)
+            keys = selection.get(program.name)
             if keys is None:
-                try:
-                    keys = self.keys[program.name] = select_keys(
-                        self.resolver, program,
-                        list(self.variants) if isinstance(self.variants, tuple) else self.variants)
-                except ShaderkitError as err:   # a requested variant the manifest does not allow
-                    errors.append(error_dict(err, snap, program=program.name))
-                    continue
+                continue
             for target in sorted(manifest.targets):
                 for key in keys:
                     try:
@@ -126,19 +126,42 @@ class SnapshotBuilder:
         programs, blobs = bundle_document(builds, manifest)
         return BuildResult(snap, programs, sorted(manifest.targets), blobs)
 
-    def _build_matrix(self, snap: Snapshot, manifest: Manifest, changed: set) -> BuildResult:
-        """``--variants all``: the matrix bundle's manifest (one residual per stage and target,
-        a variant table), kept across edits: a code-only edit re-hashes texts, walks no key."""
+    def _selection(self, snap: Snapshot, manifest: Manifest) -> tuple[dict, list]:
+        """({program: its selected VariantKeys}, errors), kept while programs.toml is unchanged."""
+        source = snap.files[self.manifest_rel]
+        if self.keys_source != source:      # the selection's keys: the manifest decides them
+            self.keys, self.keys_source = {}, source
+        errors = []
+        for program in manifest.programs.values():
+            if program.name not in self.keys:
+                try:
+                    self.keys[program.name] = select_keys(
+                        self.resolver, program,
+                        list(self.variants) if isinstance(self.variants, tuple) else self.variants)
+                except ShaderkitError as err:   # a requested variant the manifest does not allow
+                    errors.append(error_dict(err, snap, program=program.name))
+        return {n: k for n, k in self.keys.items() if n in manifest.programs}, errors
+
+    def _build_matrix(self, snap: Snapshot, manifest: Manifest, changed: set, selection) -> BuildResult | None:
+        """The matrix bundle's manifest (one residual per stage and target, a variant table of
+        the selection, or of the full matrix when None), kept across edits: an edit that leaves
+        the walks alike (code only, a #define nothing tests) re-hashes texts, walks no key.
+        None when a stage of a selection has no residual (the caller goes key by key)."""
         text = snap.files[self.manifest_rel]
         if self.matrix is None or self.matrix_source != text:
             self.matrix, self.matrix_source = Matrix(self.resolver), text
         else:
             self.matrix.invalidate(changed)
         try:
-            doc, units = matrix_document(self.matrix, sorted(manifest.targets))
+            doc, units = matrix_document(self.matrix, sorted(manifest.targets), selection=selection)
+        except ResidualUnavailable as err:
+            if selection is not None:
+                return None        # the caller resolves the selection key by key
+            cause = err.cause if isinstance(err.cause, ShaderSourceError) else err
+            return BuildResult(snap, None, errors=[error_dict(cause, snap)])
         except ShaderkitError as err:
             return BuildResult(snap, None, errors=[error_dict(err, snap)])
-        errors = matrix_error_directives(self.matrix, doc, snap, self.max_errors)
+        errors = matrix_error_directives(self.matrix, doc, snap, self.max_errors, selection)
         if errors:
             return BuildResult(snap, None, errors=errors)
         return BuildResult(snap, doc["programs"], list(doc["targets"]), units,
@@ -189,7 +212,8 @@ class _Failed(Exception):
     pass
 
 
-def matrix_error_directives(matrix: Matrix, doc: dict, snap: Snapshot, limit: int) -> list[dict]:
+def matrix_error_directives(matrix: Matrix, doc: dict, snap: Snapshot, limit: int,
+                            selection=None) -> list[dict]:
     """A ``#error`` some variant of the matrix keeps: a build error at the directive, naming
     the first such variant (residuals without an ``#error`` line cost nothing here)."""
     errors, seen = [], set()
@@ -201,7 +225,7 @@ def matrix_error_directives(matrix: Matrix, doc: dict, snap: Snapshot, limit: in
                 res = part.residual
                 if res is None or not any(res.piece_errors):
                     continue
-                for values in matrix.keys(program):
+                for values in matrix.keys(program) if selection is None else selection[name]:
                     lines = res.error_lines(res.text_id(values))
                     if not lines:
                         continue

@@ -32,6 +32,11 @@ class ServerConfig:
     # "used" (what the manifest's variant sets reach), "defaults" (one variant per program),
     # "all" (the full matrix), a SetSelection, or a tuple of {"program": NAME, "defines": {...}}
     variants: object = "used"
+    # "matrix": one residual text per stage and target plus a variant table (the matrix bundle
+    # restricted to ``variants``: an edit republishes in tens of ms); "texts": every variant's
+    # flattened texts (the bundle format of ``cli.py build``), for clients that cannot set
+    # define lines themselves
+    format: str = "matrix"
     allowed_origins: tuple[str, ...] = DEFAULT_ORIGINS   # "*", exact, or "http://host:*"
     extensions: tuple[str, ...] = DEFAULT_EXTENSIONS     # files taken into a snapshot
     watch: bool = True                       # False: rebuild only when asked (tests, one-shot)
@@ -76,6 +81,8 @@ class ServerConfig:
                          and all(isinstance(r, dict) and "program" in r for r in self.variants)):
             raise ServerConfigError("variants must be 'used', 'all', 'defaults', a SetSelection or a tuple "
                                     "of {'program': NAME, 'defines': {...}} requests")
+        if self.format not in ("matrix", "texts"):
+            raise ServerConfigError(f"format must be 'matrix' or 'texts', not {self.format!r}")
         for name in ("max_body_bytes", "max_waiters", "keep_revisions", "max_clients",
                      "max_reports_per_client", "max_file_bytes", "max_tree_bytes", "max_files",
                      "max_build_errors", "max_client_report_bytes", "max_report_bytes",

@@ -32,7 +32,7 @@ class Reloader:
         self.config = config
         self.store = store
         self.builder = SnapshotBuilder(config.manifest, config.variants, config.max_build_errors,
-                                       config.max_file_bytes)
+                                       config.max_file_bytes, config.format)
         self.executor: ThreadPoolExecutor | None = None
         self._timer: asyncio.TimerHandle | None = None
         self._task: asyncio.Task | None = None

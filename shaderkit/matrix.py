@@ -30,6 +30,7 @@ class StageResidual:
     unit: object                  # the residual Unit (None if even that failed)
     residual: Residual | None
     reason: str = ""              # why there is no evaluator
+    error: Exception | None = None   # what the residual's preprocess raised (unit None)
 
 
 class Matrix:
@@ -56,11 +57,12 @@ class Matrix:
             hit = self._keys[program.name] = (axes, matrix_keys(self.resolver, program))
         return hit[1]
 
-    def codes(self, program: Program, order, axes) -> list[str]:
-        """The matrix bundle's variant codes of ``keys(program)``, kept with them."""
+    def codes(self, program: Program, order, axes, keys=None) -> list[str]:
+        """The matrix bundle's variant codes of ``keys`` (default ``keys(program)``), kept
+        while the same list is asked for."""
         from .bundle import variant_code
 
-        keys = self.keys(program)
+        keys = self.keys(program) if keys is None else keys
         hit = self._codes.get(program.name)
         if hit is None or hit[0] is not keys:
             hit = self._codes[program.name] = (keys, [variant_code(order, axes, v) for v in keys])
@@ -99,7 +101,7 @@ class Matrix:
             unit = self.pp.preprocess(path, target=target, unknown=names,
                                       defines={n: defaults[n] for n in names})
         except ShaderkitError as err:    # e.g. GLSL ES: an undefined name under an undecided #if
-            return StageResidual(None, None, str(err))
+            return StageResidual(None, None, str(err), err)
         seen = tuple(n for n in names if n in unit.used_identifiers)
         hit = self._by_seen.get((path, target, seen))
         if hit is not None:

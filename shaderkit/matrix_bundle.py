@@ -53,24 +53,38 @@ def matrix_variant(doc: Mapping, program: str, target: str, values: Mapping) -> 
 
 
 # -- writing ------------------------------------------------------------------------------------
-def matrix_document(matrix, targets, tick=None) -> tuple[dict, dict]:
-    """(manifest.json, {hash: residual Unit}) of every program's full matrix at ``targets``."""
+class ResidualUnavailable(ShaderkitError):
+    """A stage whose residual could not be made; ``cause``: what its preprocess raised (a
+    missing include is one for every variant too; an undefined macro under an undecided
+    ``#if`` in GLSL ES only for the residual)."""
+
+    def __init__(self, message: str, cause: Exception | None):
+        super().__init__(message)
+        self.cause = cause
+
+
+def matrix_document(matrix, targets, tick=None, selection=None) -> tuple[dict, dict]:
+    """(manifest.json, {hash: residual Unit}) of every program's full matrix at ``targets``;
+    ``selection`` (program -> [values, ...]): a table of those keys only (``serve``'s sets)."""
     manifest = matrix.manifest
     programs, residuals, units = {}, {}, {}
     for name in sorted(manifest.programs):
         prog = manifest.programs[name]
         axes = {a.name: {"values": list(a.values), "default": a.default} for a in prog.axes}
         order = sorted(axes)
-        keys = matrix.keys(prog)
-        codes = matrix.codes(prog, order, axes)
+        keys = matrix.keys(prog) if selection is None else selection.get(name, [])
+        if not keys:
+            continue
+        codes = matrix.codes(prog, order, axes, keys)
         per_target = {}
         for target in targets:
             stages = {}
             for stage in sorted(prog.stages):
                 part = matrix.stage(prog, stage, target)
                 if part.unit is None:
-                    raise ShaderkitError(f"{name}.{stage} at {target}: its texts cannot be shipped as one "
-                                         f"residual ({part.reason}); build --variants used instead")
+                    raise ResidualUnavailable(f"{name}.{stage} at {target}: its texts cannot be shipped as "
+                                              f"one residual ({part.reason}); build --variants used instead",
+                                              part.error)
                 h = part.unit.text_hash
                 units[h] = part.unit
                 residuals[h] = {"defines": dict(sorted(part.unit.define_lines.items()))}

@@ -7,6 +7,7 @@ import os
 import time
 from pathlib import Path
 
+from shaderkit.bundle import variant_entry
 from shaderkit.server import keys
 
 MANIFEST = """\
@@ -47,6 +48,23 @@ def write_project(root: Path, files: dict[str, str] | None = None) -> Path:
         (root / name).parent.mkdir(parents=True, exist_ok=True)
         (root / name).write_text(text)
     return root
+
+
+def stage_hash(doc: dict, program: str = "main", variant: str = "FOG=0,MODE=0", target: str = "es300",
+               stage: str = "fragment") -> str:
+    """The blob a client compiles for one stage of a variant, in either manifest format (the
+    matrix format's blob is the stage's residual)."""
+    return variant_entry(doc["programs"][program], variant, target)["stages"][stage]
+
+
+def variant_names(doc: dict, program: str, target: str = "es300") -> list[str]:
+    """The variant names a manifest lists for ``program`` at ``target``, in either format."""
+    entry = doc["programs"][program]
+    if "variants" in entry:
+        return sorted(v for v, per in entry["variants"].items() if target in per)
+    axes, order = entry["axes"], entry["order"]
+    return sorted(",".join(f"{a}={axes[a]['values'][int(d, 36)]}" for a, d in zip(order, code))
+                  for code in entry["targets"][target]["variants"])
 
 
 async def rebuild(holder):

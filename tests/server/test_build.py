@@ -9,7 +9,7 @@ import time
 import pytest
 
 from shaderkit.build import IncrementalBuilder, build_bundle, write_bundle
-from shaderkit.bundle import MATRIX_FORMAT
+from shaderkit.bundle import MATRIX_FORMAT, variant_entry
 from shaderkit.server.build import SnapshotBuilder, render_diagnostic
 from shaderkit.server.config import DEFAULT_EXTENSIONS, ServerConfig, ServerConfigError
 from shaderkit.server.snapshot import Unstable, read_snapshot
@@ -66,7 +66,7 @@ def test_snapshot_of_a_tree_written_just_now_is_unstable(project):
 def test_build_matches_the_bundle_writer(project, tmp_path):
     """Same program table as ``cli.py build`` writes; texts are the bundle's blobs."""
     selection = ({"program": "main", "defines": {"FOG": f, "MODE": m}} for f in (0, 1) for m in (0, 1, 2))
-    result = SnapshotBuilder(variants=tuple(selection)).build(snap(project))
+    result = SnapshotBuilder(variants=tuple(selection), format="texts").build(snap(project))
     assert result.ok, result.errors
     builder = IncrementalBuilder(str(project / "programs.toml"),
                                  variants=[{"program": "main", "defines": {"FOG": f, "MODE": m}}
@@ -127,9 +127,34 @@ def test_all_variants_error_directive_names_a_variant(project):
 
 
 def test_default_variants_only(project):
-    result = SnapshotBuilder().build(snap(project))
+    result = SnapshotBuilder(format="texts").build(snap(project))
     assert list(result.programs["main"]["variants"]) == ["FOG=0,MODE=0"]
     assert set(result.programs["main"]["variants"]["FOG=0,MODE=0"]) == {"gl330", "es300"}
+    matrix = SnapshotBuilder().build(snap(project))       # the default format: a table of the same keys
+    assert {t: list(v["variants"]) for t, v in matrix.programs["main"]["targets"].items()} == {
+        "es300": ["00"], "gl330": ["00"]}
+    for target in ("gl330", "es300"):                     # the same program identities
+        assert variant_entry(matrix.programs["main"], "FOG=0,MODE=0", target)["program"] == \
+            result.programs["main"]["variants"]["FOG=0,MODE=0"][target]["program"]
+
+
+def test_the_default_sets_republish_from_residuals_equal_to_a_fresh_build(project):
+    """The default format after edits (code, a #define, a new #if, an include that breaks and
+    heals): what a fresh build serves, and an unresolvable revision is served key by key."""
+    builder = SnapshotBuilder()
+    assert builder.build(snap(project)).ok
+    leaf = project / "lib" / "leaf.glsl"
+    good = leaf.read_text()
+    for text in (good + "\nfloat extra() { return 2.0; }\n", good + "\n#define NOBODY 3\n",
+                 good + "\n#if MODE == 1\nfloat one() { return 1.0; }\n#endif\n"):
+        leaf.write_text(text)
+        kept, fresh = builder.build(snap(project)), SnapshotBuilder().build(snap(project))
+        assert kept.ok and (kept.programs, kept.residuals) == (fresh.programs, fresh.residuals)
+    leaf.write_text('#include "gone.glsl"\n' + good)
+    broken = builder.build(snap(project))
+    assert not broken.ok and broken.errors[0]["location"].startswith("lib/leaf.glsl:1")
+    leaf.write_text(good)
+    assert builder.build(snap(project)).residuals is not None
 
 
 def test_build_reads_the_snapshot_not_the_disk(project):
@@ -141,7 +166,8 @@ def test_build_reads_the_snapshot_not_the_disk(project):
 
 def test_rebuild_only_preprocesses_what_changed(project):
     builder = SnapshotBuilder(variants=tuple({"program": "main", "defines": {"FOG": f, "MODE": m}}
-                                             for f in (0, 1) for m in (0, 1, 2)) + ({"program": "other"},))
+                                             for f in (0, 1) for m in (0, 1, 2)) + ({"program": "other"},),
+                              format="texts")
     builder.build(snap(project))
     (project / "other.frag").write_text((project / "other.frag").read_text() + "// edited\n")
     before = len(builder.resolver.log)
@@ -194,7 +220,8 @@ def test_an_include_that_appears_later_is_picked_up(project):
     (project / "fog.glsl").write_text("float fog() { return 1.0; }\n")
     result = builder.build(snap(project))
     assert result.ok, result.errors
-    texts = [result.blobs[h].text for h in result.programs["main"]["variants"]["FOG=0,MODE=0"]["es300"]["stages"].values()]
+    stages = variant_entry(result.programs["main"], "FOG=0,MODE=0", "es300")["stages"]
+    texts = [result.blobs[h].text for h in stages.values()]
     assert any("float fog()" in t for t in texts)
 
 

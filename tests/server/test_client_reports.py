@@ -22,6 +22,7 @@ async def stage_texts(client, program="main", variant=None, target="es300"):
     doc = await (await client.get("/manifest.json")).json()
     entry = doc["programs"][program]
     if doc["format"] == MATRIX_FORMAT:
+        variant = variant or ",".join(f"{a}={entry['axes'][a]['default']}" for a in entry["order"])
         found = variant_entry(entry, variant, target)
         texts = {s: await (await client.get(f"/blob/{h}")).text() for s, h in found["stages"].items()}
         values = parse_variant_name(variant)

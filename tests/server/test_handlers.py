@@ -9,7 +9,7 @@ import pytest
 
 from shaderkit.server import ServerConfig, create_app, keys
 
-from .live_support import rebuild
+from .live_support import rebuild, stage_hash
 
 pytestmark = pytest.mark.asyncio
 
@@ -22,10 +22,11 @@ async def get_json(client, path, status=200, **kw):
 
 async def test_manifest_shape_and_etag(client):
     doc, resp = await get_json(client, "/manifest.json")
-    assert doc["revision"] == 1 and doc["errors"] == [] and doc["format"] == "shaderkit-bundle/1"
+    assert doc["revision"] == 1 and doc["errors"] == [] and doc["format"] == "shaderkit-matrix-bundle/1"
     assert sorted(doc["programs"]) == ["main", "other"]
-    entry = doc["programs"]["main"]["variants"]["FOG=0,MODE=0"]["es300"]
-    assert set(entry) == {"program", "stages"} and set(entry["stages"]) == {"vertex", "fragment"}
+    at = doc["programs"]["main"]["targets"]["es300"]
+    assert set(at) == {"stages", "programs", "variants"} and set(at["stages"]) == {"vertex", "fragment"}
+    assert list(at["variants"]) == ["00"] and set(doc["residuals"]) >= set(at["stages"].values())
     assert doc["files"]["lib/leaf.glsl"]
     etag = resp.headers["ETag"]
     assert resp.headers["X-Shaderkit-Revision"] == "1" and resp.headers["Cache-Control"] == "no-cache"
@@ -37,9 +38,19 @@ async def test_manifest_shape_and_etag(client):
     assert other.status == 200
 
 
+async def test_the_texts_format_lists_every_variants_texts(aiohttp_client, config):
+    from dataclasses import replace
+
+    client = await aiohttp_client(create_app(replace(config, format="texts")))
+    doc, _ = await get_json(client, "/manifest.json")
+    assert doc["format"] == "shaderkit-bundle/1"
+    entry = doc["programs"]["main"]["variants"]["FOG=0,MODE=0"]["es300"]
+    assert set(entry) == {"program", "stages"} and set(entry["stages"]) == {"vertex", "fragment"}
+
+
 async def test_blobs_are_immutable_texts(client):
     doc, _ = await get_json(client, "/manifest.json")
-    digest = doc["programs"]["main"]["variants"]["FOG=0,MODE=0"]["es300"]["stages"]["fragment"]
+    digest = stage_hash(doc)
     resp = await client.get(f"/blob/{digest}")
     text = await resp.text()
     assert resp.status == 200 and text.startswith("#version 300 es\n") and "float leaf()" in text

@@ -11,6 +11,8 @@ from shaderkit.server import keys
 
 from .live_support import (
     manifest_of,
+    stage_hash,
+    variant_names,
     next_revision,
     save_atomic,
     save_in_place,
@@ -29,8 +31,7 @@ async def text_of(http, server, path: str) -> str:
 
 
 async def fragment_blob(http, server, doc: dict) -> str:
-    digest = doc["programs"]["main"]["variants"]["FOG=0,MODE=0"]["es300"]["stages"]["fragment"]
-    return await text_of(http, server, f"/blob/{digest}")
+    return await text_of(http, server, f"/blob/{stage_hash(doc)}")
 
 
 def revisions(server):
@@ -160,7 +161,7 @@ async def test_the_server_survives_a_broken_manifest(live, project, http):
     save_atomic(manifest, good.replace("[axes.FOG]\nvalues = [0, 1]\n", "[axes.FOG]\nvalues = [0, 1]\ndefault = 1\n"))
     doc = await next_revision(http, server, 1)
     assert doc["programs"]["other"]["axes"]["FOG"]["default"] == 1
-    assert list(doc["programs"]["other"]["variants"]) == ["FOG=1"]
+    assert variant_names(doc, "other") == ["FOG=1"]
 
 
 async def test_a_restart_mid_session(live, project, http):

@@ -53,7 +53,7 @@ async def edit(server, project, rel: str, text: str):
 
 
 async def test_a_revision_is_complete_and_matches_the_server(live, clients):
-    server = await live(watch=False)
+    server = await live(watch=False, format="texts")     # every variant's texts: program hashes to check
     client = clients(server.url, mode="longpoll")
     rev = await ready(client)
     store = server.app[keys.store]

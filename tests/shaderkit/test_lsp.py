@@ -568,7 +568,7 @@ def test_an_angle_log_posted_to_a_real_serve_shows_in_the_included_file(tmp_path
     import subprocess
     import urllib.request
 
-    from tests.server.live_support import write_project
+    from tests.server.live_support import stage_hash, write_project
 
     root = write_project(tmp_path / "shaders")
     (root / "lib" / "leaf.glsl").write_text("#pragma once\n// leaf\nfloat leaf() { return undeclared_thing; }\n")
@@ -584,8 +584,7 @@ def test_an_angle_log_posted_to_a_real_serve_shows_in_the_included_file(tmp_path
             time.sleep(0.05)
         assert url, log_path.read_text()
         doc = json.loads(urllib.request.urlopen(url + "/manifest.json", timeout=10).read())
-        entry = doc["programs"]["main"]["variants"]["FOG=0,MODE=0"]["es300"]
-        text = urllib.request.urlopen(f"{url}/blob/{entry['stages']['fragment']}", timeout=10).read().decode()
+        text = urllib.request.urlopen(f"{url}/blob/{stage_hash(doc)}", timeout=10).read().decode()
         n = next(k for k, line in enumerate(text.split("\n"), 1) if "undeclared_thing" in line)
         report = {"client": "chromium-angle", "revision": doc["revision"], "program": "main", "target": "es300",
                   "variant": "FOG=0,MODE=0", "stage": "fragment",
