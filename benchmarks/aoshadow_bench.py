@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import save_results
+from benchmarks import note, save_results, stage, steps, tick
 
 ROOT = Path(__file__).resolve().parent.parent
 AUSTRIA_DEM = ROOT.parent / "shared" / "data" / "austria_dem_wgs84.tif"
@@ -69,7 +69,7 @@ def _scene():
 
         dem = read_geotiff(AUSTRIA_DEM)
         return "grossglockner", dem, DemTileSource(dem)
-    print(f"bench aoshadow: {AUSTRIA_DEM} not found: using the embedded DEM", file=sys.stderr)
+    note(f"bench aoshadow: {AUSTRIA_DEM} not found: using the embedded DEM")
     from shaderkit.renderer.scene.presets import DEFAULT_PRESET
     from shaderkit.renderer.terrain.dem import load_jacksboro
 
@@ -78,12 +78,15 @@ def _scene():
 
 
 def _median_frames(pipeline, camera, settings, reps, before=None):
+    """The last of ``reps`` frames after a warm-up, and the median stage times (a tick per frame)."""
     pipeline.render(camera, settings)  # warm-up: programs, tiles, targets
+    tick()
     frames = []
     for _ in range(reps):
         if before:
             before()
         frames.append(pipeline.render(camera, settings))
+        tick()
     stages = {k: statistics.median(f.stats.stages_ms.get(k, 0.0) for f in frames) for k in frames[-1].stats.stages_ms}
     return frames[-1], stages
 
@@ -92,6 +95,12 @@ def _read_ao(pipeline) -> np.ndarray:
     tex = pipeline.targets.ssao[0].texture
     w, h = tex.size
     return np.frombuffer(tex.read(), np.uint8).reshape(h, w)[::-1] / 255.0
+
+
+def step_count(reps: int) -> int:
+    """Frames (``_median_frames``: reps + 1 each), the dark frame and the ground truth."""
+    raymarch = sum(bool(kw.get("raymarch_shadows")) for kw in SHADOW_RUNS.values())
+    return (1 + len(AO_RUNS) + len(SHADOW_RUNS) + raymarch + 1) * (reps + 1) + 2
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,71 +125,77 @@ def main(argv: list[str] | None = None) -> int:
     pipeline = Pipeline(ctx, source, profile=True)
     results = {"device": ctx.info["GL_RENDERER"], "scene": preset_name, "size": f"{SIZE[0]}x{SIZE[1]}",
                "reps": args.reps, "sun": {"azimuth": SUN_AZIMUTH, "elevation": SUN_ELEVATION}}
-    try:
-        lit_frame, lit_stages = _median_frames(pipeline, camera, base, args.reps)
-        pos = pipeline.targets.gbuffer.read_all("position").astype(np.float64)
-        lit = lit_frame.image.astype(np.float64).sum(-1)
-        dark = pipeline.render(camera, base.replace(conf={"sun_light": (1.0, 1.0, 1.0, 0.0)})).image
-        span = lit - dark.astype(np.float64).sum(-1)
+    with steps("aoshadow", step_count(args.reps)):
+        try:
+            stage("no effects")
+            lit_frame, lit_stages = _median_frames(pipeline, camera, base, args.reps)
+            pos = pipeline.targets.gbuffer.read_all("position").astype(np.float64)
+            lit = lit_frame.image.astype(np.float64).sum(-1)
+            dark = pipeline.render(camera, base.replace(conf={"sun_light": (1.0, 1.0, 1.0, 0.0)})).image
+            tick()
+            span = lit - dark.astype(np.float64).sum(-1)
 
-        lat, lon = (float(v) for v in camera.lat_lon_alt()[:2])
-        hf = gt.Heightfield.from_dem(dem, lat, lon, HF_HALF_EXTENT)
-        world = pos[..., :3] + np.asarray(camera.position, dtype=np.float64)
-        lattice = np.zeros(pos.shape[:2], bool)
-        lattice[LATTICE // 2::LATTICE, LATTICE // 2::LATTICE] = True
-        horizontal = np.hypot(pos[..., 0], pos[..., 1])
-        terrain = (pos[..., 3] > 0) & lattice & (horizontal < 0.9 * HF_HALF_EXTENT)
-        t0 = time.perf_counter()
-        truth = gt.per_pixel(hf, world, None, terrain, sun=(SUN_AZIMUTH, SUN_ELEVATION),
-                             radius=gt.ssao_radius(pos[..., 3]), directions=16)
-        results["ground_truth"] = {"seconds": time.perf_counter() - t0, "pixels": int(terrain.sum()),
-                                   "heightfield": hf.name, "shadowed_fraction": float(np.nanmean(truth.shadow[terrain]))}
-        results["baseline_stages_ms"] = lit_stages
+            lat, lon = (float(v) for v in camera.lat_lon_alt()[:2])
+            hf = gt.Heightfield.from_dem(dem, lat, lon, HF_HALF_EXTENT)
+            world = pos[..., :3] + np.asarray(camera.position, dtype=np.float64)
+            lattice = np.zeros(pos.shape[:2], bool)
+            lattice[LATTICE // 2::LATTICE, LATTICE // 2::LATTICE] = True
+            horizontal = np.hypot(pos[..., 0], pos[..., 1])
+            terrain = (pos[..., 3] > 0) & lattice & (horizontal < 0.9 * HF_HALF_EXTENT)
+            stage("ground truth")
+            t0 = time.perf_counter()
+            truth = gt.per_pixel(hf, world, None, terrain, sun=(SUN_AZIMUTH, SUN_ELEVATION),
+                                 radius=gt.ssao_radius(pos[..., 3]), directions=16)
+            tick()
+            results["ground_truth"] = {"seconds": time.perf_counter() - t0, "pixels": int(terrain.sum()),
+                                       "heightfield": hf.name, "shadowed_fraction": float(np.nanmean(truth.shadow[terrain]))}
+            results["baseline_stages_ms"] = lit_stages
 
-        results["ao"] = []
-        for label, kw in AO_RUNS.items():
-            frame, stages = _median_frames(pipeline, camera, base.replace(ssao=True, **kw), args.reps)
-            err = _read_ao(pipeline)[terrain] - truth.ao[terrain]
-            results["ao"].append({"method": label, "settings": kw, "ssao_ms": stages.get("ssao", 0.0),
-                                  "geometry_ms": stages["geometry"], "compose_ms": stages["compose"],
-                                  "mae": float(np.mean(np.abs(err))), "rmse": float(np.sqrt(np.mean(err ** 2)))})
-            print(f"bench aoshadow: ao {label} done", file=sys.stderr)
+            results["ao"] = []
+            for label, kw in AO_RUNS.items():
+                stage(f"ao {label}")
+                frame, stages = _median_frames(pipeline, camera, base.replace(ssao=True, **kw), args.reps)
+                err = _read_ao(pipeline)[terrain] - truth.ao[terrain]
+                results["ao"].append({"method": label, "settings": kw, "ssao_ms": stages.get("ssao", 0.0),
+                                      "geometry_ms": stages["geometry"], "compose_ms": stages["compose"],
+                                      "mae": float(np.mean(np.abs(err))), "rmse": float(np.sqrt(np.mean(err ** 2)))})
 
-        usable = terrain & (span > 30)
-        results["shadows"] = []
-        for label, kw in SHADOW_RUNS.items():
-            s = base.replace(**kw)
-            rebuild = (lambda: setattr(pipeline.heightmap, "_key", None)) if kw.get("raymarch_shadows") else None
-            frame, stages = _median_frames(pipeline, camera, s, args.reps, before=rebuild)
-            cached = _median_frames(pipeline, camera, s, args.reps)[1] if rebuild else stages
-            img = frame.image.astype(np.float64).sum(-1)
-            shadowed = (lit - img) > 0.5 * span
-            wrong = shadowed[usable] != (truth.shadow[usable] > 0.5)
-            results["shadows"].append({
-                "method": label, "settings": kw, "shadows_ms": stages.get("shadows", 0.0),
-                "shadows_cached_ms": cached.get("shadows", 0.0), "compose_ms": stages["compose"],
-                "compose_extra_ms": stages["compose"] - lit_stages["compose"],
-                "cascades_drawn": frame.stats.cascades_drawn, "misclassified": float(wrong.mean()),
-                "pixels": int(usable.sum())})
-            print(f"bench aoshadow: shadows {label} done", file=sys.stderr)
+            usable = terrain & (span > 30)
+            results["shadows"] = []
+            for label, kw in SHADOW_RUNS.items():
+                stage(f"shadows {label}")
+                s = base.replace(**kw)
+                rebuild = (lambda: setattr(pipeline.heightmap, "_key", None)) if kw.get("raymarch_shadows") else None
+                frame, stages = _median_frames(pipeline, camera, s, args.reps, before=rebuild)
+                cached = _median_frames(pipeline, camera, s, args.reps)[1] if rebuild else stages
+                img = frame.image.astype(np.float64).sum(-1)
+                shadowed = (lit - img) > 0.5 * span
+                wrong = shadowed[usable] != (truth.shadow[usable] > 0.5)
+                results["shadows"].append({
+                    "method": label, "settings": kw, "shadows_ms": stages.get("shadows", 0.0),
+                    "shadows_cached_ms": cached.get("shadows", 0.0), "compose_ms": stages["compose"],
+                    "compose_extra_ms": stages["compose"] - lit_stages["compose"],
+                    "cascades_drawn": frame.stats.cascades_drawn, "misclassified": float(wrong.mean()),
+                    "pixels": int(usable.sum())})
 
-        compact, c_stages = _median_frames(pipeline, camera, base.replace(compact_gbuffer=True), args.reps)
-        rebuilt = reconstruct_positions(camera, pipeline.targets.gbuffer.read_depth())
-        both = (pos[..., 3] > 0) & (rebuilt[..., 3] > 0)
-        rel = np.linalg.norm(rebuilt[..., :3] - pos[..., :3], axis=-1)[both] / pos[..., 3][both]
-        diff = (np.abs(compact.image.astype(int) - lit_frame.image) > 2).any(-1)
-        results["gbuffer"] = [
-            {"layout": "original", "bytes_per_pixel": BYTES_PER_PIXEL["original"],
-             "geometry_ms": lit_stages["geometry"], "compose_ms": lit_stages["compose"]},
-            {"layout": "compact (reverse-Z D32F)", "bytes_per_pixel": BYTES_PER_PIXEL["compact"],
-             "geometry_ms": c_stages["geometry"], "compose_ms": c_stages["compose"],
-             "max_relative_error": float(rel.max()), "median_relative_error": float(np.median(rel)),
-             "p999_relative_error": float(np.quantile(rel, 0.999)),
-             "distance_range_m": [float(pos[..., 3][both].min()), float(pos[..., 3][both].max())],
-             "pixels_differing_gt2": float(diff.mean())}]
-    finally:
-        pipeline.release()
-        ctx.release()
+            stage("compact G-buffer")
+            compact, c_stages = _median_frames(pipeline, camera, base.replace(compact_gbuffer=True), args.reps)
+            rebuilt = reconstruct_positions(camera, pipeline.targets.gbuffer.read_depth())
+            both = (pos[..., 3] > 0) & (rebuilt[..., 3] > 0)
+            rel = np.linalg.norm(rebuilt[..., :3] - pos[..., :3], axis=-1)[both] / pos[..., 3][both]
+            diff = (np.abs(compact.image.astype(int) - lit_frame.image) > 2).any(-1)
+            results["gbuffer"] = [
+                {"layout": "original", "bytes_per_pixel": BYTES_PER_PIXEL["original"],
+                 "geometry_ms": lit_stages["geometry"], "compose_ms": lit_stages["compose"]},
+                {"layout": "compact (reverse-Z D32F)", "bytes_per_pixel": BYTES_PER_PIXEL["compact"],
+                 "geometry_ms": c_stages["geometry"], "compose_ms": c_stages["compose"],
+                 "max_relative_error": float(rel.max()), "median_relative_error": float(np.median(rel)),
+                 "p999_relative_error": float(np.quantile(rel, 0.999)),
+                 "distance_range_m": [float(pos[..., 3][both].min()), float(pos[..., 3][both].max())],
+                 "pixels_differing_gt2": float(diff.mean())}]
+        finally:
+            pipeline.release()
+            ctx.release()
     results["seconds"] = time.perf_counter() - started
     save_results("aoshadow", results)
     if args.json:

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import save_results
+from benchmarks import note, save_results, stage, steps, tick
 from benchmarks.aoshadow_bench import AUSTRIA_DEM, HF_HALF_EXTENT, _median_frames, _read_ao
 
 HERE = Path(__file__).resolve().parent
@@ -129,7 +129,7 @@ def _scenes(quick: bool):
         from shaderkit.renderer.scene.presets import DEFAULT_PRESET
         from shaderkit.renderer.terrain.dem import load_jacksboro
 
-        print(f"bench effects: {AUSTRIA_DEM} not found: using the embedded DEM", file=sys.stderr)
+        note(f"bench effects: {AUSTRIA_DEM} not found: using the embedded DEM")
         dem, presets = load_jacksboro(), (DEFAULT_PRESET,)
     return dem, DemTileSource(dem), presets, sizes, elevations
 
@@ -149,6 +149,7 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
     base = RenderSettings(sun_light_dir=_light(30.0))
     pipeline.render(camera, base)  # warm-up: the compact G-buffer's timing below renders it again
     plain = pipeline.render(camera, base)
+    tick(2)
     pos = pipeline.targets.gbuffer.read_all("position").astype(np.float64)
     normals = pipeline.targets.gbuffer.read_all("normal")
     lattice = np.zeros(pos.shape[:2], bool)
@@ -169,11 +170,14 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
         return cache.get_or_compute(hf.fingerprint(), view_key, sun, "dist/10+20" if sun is None else None,
                                     AO_DIRECTIONS, compute)
     t0 = time.perf_counter()
+    log("AO ground truth")
     ao_truth = truth(None)["ao"]
+    tick()
     out = {"terrain_pixels": int(terrain.sum()), "lattice": lattice_step, "heightfield": hf.name}
 
     ao_rows = []
     for label, kw in AO_RUNS.items():
+        log(f"ao {label}")
         _, stages = _median_frames(pipeline, camera, base.replace(ssao=True, **kw), reps)
         ao = _read_ao(pipeline)
         err = ao[terrain] - ao_truth[terrain]
@@ -183,11 +187,11 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
     for row in ao_rows:
         row["time_ratio"] = row["ssao_ms"] / ao_rows[0]["ssao_ms"]
     out["ao"] = ao_rows
-    log("ao")
 
     view_depth = -(pos[..., :3] @ camera.view_rotation()[:3, :3].T)[..., 2]
     out["shadows"] = []
     for elevation in elevations:
+        log(f"sun {elevation:g} deg: ground truth")
         lit_settings = base.replace(sun_light_dir=_light(elevation))
         lit_frame, lit_stages = _median_frames(pipeline, camera, lit_settings, reps)
         lit = lit_frame.image.astype(np.float64).sum(-1)
@@ -195,8 +199,10 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
         span = lit - dark.astype(np.float64).sum(-1)
         usable = terrain & (span > 30)
         true_shadow = truth((SUN_AZIMUTH, elevation))["shadow"] > 0.5
+        tick(2)
         rows = []
         for label, kw in SHADOW_RUNS.items():
+            log(f"sun {elevation:g} deg: {label}")
             s = lit_settings.replace(**kw)
             rebuild = (lambda: setattr(pipeline.heightmap, "_key", None)) if kw.get("raymarch_shadows") else None
             frame, stages = _median_frames(pipeline, camera, s, reps, before=rebuild)
@@ -220,12 +226,13 @@ def _view(pipeline, camera, dem, size, reps, elevations, cache, log):
         out["shadows"].append({"elevation": elevation, "usable_pixels": int(usable.sum()),
                                "shadowed_fraction": float(true_shadow[usable].mean()) if usable.any() else 0.0,
                                "methods": rows})
-        log(f"shadows {elevation:g} deg")
     out["ground_truth_seconds"] = time.perf_counter() - t0  # includes the renders; cache hits make it small
 
+    log("compact G-buffer")
     compact_settings = base.replace(compact_gbuffer=True)
     plain_stages, c_stages = _interleaved_stages(pipeline, camera, base, compact_settings, 2 * reps)
     compact = pipeline.render(camera, compact_settings)
+    tick()
     rebuilt = reconstruct_positions(camera, pipeline.targets.gbuffer.read_depth())
     # where the two depth tests kept different surfaces (a curtain or an overlapping tile at a
     # seam: the normals differ) the positions differ by construction; the error is measured
@@ -250,11 +257,19 @@ def _interleaved_stages(pipeline, camera, a, b, reps):
     each), so that load on a shared machine hits both alike."""
     pipeline.render(camera, a)
     pipeline.render(camera, b)
+    tick(2)
     frames = {0: [], 1: []}
     for _ in range(reps):
         for i, s in enumerate((a, b)):
             frames[i].append(pipeline.render(camera, s).stats.stages_ms)
+            tick()
     return tuple({k: statistics.median(f.get(k, 0.0) for f in fs) for k in fs[-1]} for fs in frames.values())
+
+
+def view_steps(reps: int, elevations) -> int:
+    """The ticks of ``_view``: frames (a warm-up + ``reps`` per configuration), ground truths."""
+    per_elevation = (1 + len(SHADOW_RUNS)) * (reps + 1) + 2       # + the dark frame, the truth
+    return 3 + len(AO_RUNS) * (reps + 1) + len(elevations) * per_elevation + 2 + 4 * reps + 1
 
 
 # -- summary and plot ---------------------------------------------------------------------------
@@ -352,21 +367,22 @@ def main(argv: list[str] | None = None) -> int:
     pipeline = Pipeline(ctx, source, profile=True)
     results = {"device": ctx.info["GL_RENDERER"], "reps": args.reps, "quick": args.quick,
                "sun_azimuth": SUN_AZIMUTH, "views": []}
-    try:
-        for preset in presets:
-            for size in sizes:
-                name = f"{preset} {size[0]}x{size[1]}"
-
-                def log(what, name=name):
-                    print(f"bench effects: {name} {what} done ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
-                view = _view(pipeline, preset_camera(preset, size), dem, size, args.reps, elevations, cache, log)
-                results["views"].append({"preset": preset, "size": f"{size[0]}x{size[1]}", **view})
-    finally:
-        pipeline.release()
-        ctx.release()
-    results["summary"] = summarise(results["views"])
-    plot(results["views"], results["summary"], PLOT)
-    shutil.copyfile(PLOT, PLOT_COPY)
+    with steps("effects", len(presets) * len(sizes) * view_steps(args.reps, elevations) + 1):
+        try:
+            for preset in presets:
+                for size in sizes:
+                    def log(what, name=f"{preset} {size[0]}x{size[1]}"):
+                        stage(f"{name} {what}")
+                    view = _view(pipeline, preset_camera(preset, size), dem, size, args.reps, elevations, cache, log)
+                    results["views"].append({"preset": preset, "size": f"{size[0]}x{size[1]}", **view})
+        finally:
+            pipeline.release()
+            ctx.release()
+        stage("summary and plot")
+        results["summary"] = summarise(results["views"])
+        plot(results["views"], results["summary"], PLOT)
+        shutil.copyfile(PLOT, PLOT_COPY)
+        tick()
     results["seconds"] = time.perf_counter() - started
     save_results("effects", results)
     if args.json:

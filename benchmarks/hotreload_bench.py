@@ -32,7 +32,7 @@ import sys
 import tempfile
 import time
 
-from benchmarks import latency_summary, save_results
+from benchmarks import latency_summary, python_child, save_results, steps, tick
 
 PROGRAMS = 'targets = ["gl330"]\n\n[programs.probe]\nvertex = "probe.vert"\nfragment = "probe.frag"\n'
 VERT = ("void main() {\n    vec2 p = vec2(float((gl_VertexID << 1) & 2), float(gl_VertexID & 2));\n"
@@ -104,7 +104,7 @@ def writer_main(argv) -> None:
 
 def _child(fn: str, *args: str) -> subprocess.Popen:
     code = f"import sys; from benchmarks.hotreload_bench import {fn}; {fn}(sys.argv[1:])"
-    return subprocess.Popen([sys.executable, "-c", code, *args], cwd=REPO, stdin=subprocess.PIPE,
+    return subprocess.Popen([*python_child(code), *args], cwd=REPO, stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, text=True, bufsize=1)
 
 
@@ -169,6 +169,7 @@ def _run_edits(url, mode, edits, first_k, writer, ctx, cache, frame_s) -> dict:
             if "pixel" not in row:
                 lost += 1
             rows.append(row)
+            tick()
     finally:
         fbo.release()
         client.stop()
@@ -301,6 +302,7 @@ def throughput(seconds: float, clients: int) -> dict:
                     out[name] = asyncio.run(_measure(srv.url, f"/blobs/{digest}.glsl", seconds, clients))
             except StaticServerUnavailable as err:
                 out[name] = {"unavailable": str(err)}
+            tick()
         publog = os.path.join(tmp, "published.txt")
         server = _child("serve_main", root, publog)
         try:
@@ -308,6 +310,7 @@ def throughput(seconds: float, clients: int) -> dict:
             out["shaderkit serve"] = asyncio.run(_measure(url, f"/blob/{digest}", seconds, clients))
         finally:
             _end(server)
+        tick()
     if "rps" in str(out.get("nginx")) and "rps" in str(out.get("http.server")):
         out["nginx_over_http_server"] = {
             k: round(out["nginx"][k]["rps"] / max(1, out["http.server"][k]["rps"]), 1)
@@ -366,6 +369,7 @@ def republish(edits: int, variants: str = "used", format: str = "matrix") -> dic
                     fh.write(f"\nfloat shaderkit_bench_{kind[0]}{k}() {{ return {k}.0; }}\n" if kind == "code-only"
                              else f"\n#define SHADERKIT_BENCH_{k} {k}\n")
                 build_s, encode_s, _ = publish()
+                tick()
                 builds.append(build_s)
                 encodes.append(encode_s)
             out[kind] = latency_summary(builds)
@@ -392,19 +396,22 @@ def main(argv) -> int:
                         help="edits of the project's encoder.glsl per kind, timed through the server's build")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
-    out = {"edits_per_mode": args.edits, "frame_ms": args.frame_ms, "cpus": os.cpu_count(),
-           "mesa_shader_cache": "on" if args.mesa_cache else "disabled",
-           "latency": latency(args.edits, args.frame_ms, args.mesa_cache)}
-    lp = out["latency"]["longpoll"]
-    out["target"] = {"longpoll_p95_ms": 100, "measured_p95_ms": lp["stages"]["save->pixel"].get("p95_ms"),
-                     "met": (lp["stages"]["save->pixel"].get("p95_ms", 1e9) <= 100 and lp["lost"] == 0
-                             and lp["torn"] == 0 and lp["in_order"])}
-    if args.project_edits:
-        out["project_republish"] = republish(args.project_edits)
-        out["project_republish_texts"] = republish(args.project_edits, "used", "texts")   # the baseline
-        out["project_republish_all"] = republish(args.project_edits, "all")
-    if not args.skip_throughput:
-        out["throughput"] = throughput(args.seconds, args.clients)
+    # steps: each edit of both client modes, each project edit of three republish runs, three servers
+    total = 2 * args.edits + 3 * 2 * args.project_edits + (0 if args.skip_throughput else 3)
+    with steps("hotreload", total, "step"):
+        out = {"edits_per_mode": args.edits, "frame_ms": args.frame_ms, "cpus": os.cpu_count(),
+               "mesa_shader_cache": "on" if args.mesa_cache else "disabled",
+               "latency": latency(args.edits, args.frame_ms, args.mesa_cache)}
+        lp = out["latency"]["longpoll"]
+        out["target"] = {"longpoll_p95_ms": 100, "measured_p95_ms": lp["stages"]["save->pixel"].get("p95_ms"),
+                         "met": (lp["stages"]["save->pixel"].get("p95_ms", 1e9) <= 100 and lp["lost"] == 0
+                                 and lp["torn"] == 0 and lp["in_order"])}
+        if args.project_edits:
+            out["project_republish"] = republish(args.project_edits)
+            out["project_republish_texts"] = republish(args.project_edits, "used", "texts")   # the baseline
+            out["project_republish_all"] = republish(args.project_edits, "all")
+        if not args.skip_throughput:
+            out["throughput"] = throughput(args.seconds, args.clients)
     save_results("hotreload", out)
     if args.json:
         print(json.dumps(out))
@@ -417,9 +424,9 @@ def _print(out: dict) -> None:
     for label, res in out["latency"].items():
         print(f"{label}: {res['seen']} of {out['edits_per_mode']} edits seen, lost {res['lost']}, "
               f"torn {res['torn']}, in order {res['in_order']}")
-        for stage, s in res["stages"].items():
+        for name, s in res["stages"].items():
             if s.get("n"):
-                print(f"  {stage:20} p50 {s['p50_ms']:7.1f} ms  p95 {s['p95_ms']:7.1f} ms  max {s['max_ms']:7.1f} ms")
+                print(f"  {name:20} p50 {s['p50_ms']:7.1f} ms  p95 {s['p95_ms']:7.1f} ms  max {s['max_ms']:7.1f} ms")
     for key, label, goal in (("project_republish", "default sets", 200),
                              ("project_republish_texts", "default sets, --format texts (baseline)", 200),
                              ("project_republish_all", "--variants all", 1000)):

@@ -9,6 +9,11 @@ the clock stops at the first ``publishDiagnostics`` for that file with an error 
 diagnostics awaited clear.  The baseline runs ``glslangValidator -S frag`` on the edited file's
 text alone (what an editor plugin without the project's includes and variants can do) and counts
 an error naming ``planted_K`` on the right line as placed.
+
+Before the edits, the cold figure: a fresh server, ``didOpen`` of compose.frag, to its first
+``publishDiagnostics`` (the default variants) and to the server's ``checked compose.frag`` log
+line (every reachable variant compiled or capped); each later first open of a file is waited
+out to its ``checked`` line before its edit is timed.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks import latency_summary
+from benchmarks import latency_summary, stage, steps, tick
 
 ROOT = Path(__file__).resolve().parents[1]
 RETURN = re.compile(r"^(\s+)return\b")
@@ -85,7 +90,7 @@ def _glslang(text: str, line: int, k: int) -> tuple[float, bool]:
     return seconds, placed
 
 
-async def _lsp_run(shaders: Path, sites, timeout: float) -> tuple[list[float], int, int]:
+async def _lsp_run(shaders: Path, sites, timeout: float) -> tuple[list[float], int, int, dict]:
     from lsprotocol import types
     from pygls.lsp.client import LanguageClient
     from pygls.uris import from_fs_path
@@ -97,11 +102,20 @@ async def _lsp_run(shaders: Path, sites, timeout: float) -> tuple[list[float], i
     @client.feature(types.TEXT_DOCUMENT_PUBLISH_DIAGNOSTICS)
     def _diags(params):
         published[params.uri] = (time.perf_counter(), params.diagnostics)
+        first_seen.setdefault(params.uri, published[params.uri][0])
         event.set()
+
+    logs: list[tuple[float, str]] = []
+    first_seen: dict[str, float] = {}
 
     @client.feature(types.WINDOW_LOG_MESSAGE)
     def _log(params):
-        pass
+        logs.append((time.perf_counter(), params.message))
+        event.set()
+
+    def checked(path, since):   # the server's log line that ends an analysis of every reachable variant
+        text = f"checked {os.path.relpath(path, shaders)}:"
+        return next((t for t, m in logs if t >= since and text in m), None)
 
     async def until(pred, limit):
         end = time.perf_counter() + limit
@@ -123,6 +137,16 @@ async def _lsp_run(shaders: Path, sites, timeout: float) -> tuple[list[float], i
     latencies, placed, missed = [], 0, 0
     versions: dict[str, int] = {}
     try:
+        # cold: the first open of compose.frag in a fresh server (its whole include tree unresolved)
+        compose = str(shaders / "compose.frag")
+        uri = from_fs_path(compose)
+        versions[uri] = 1
+        start = time.perf_counter()
+        client.text_document_did_open(types.DidOpenTextDocumentParams(
+            types.TextDocumentItem(uri, "glsl", 1, Path(compose).read_text(encoding="utf-8"))))
+        await until(lambda: uri in published and checked(compose, start), 60)
+        cold = {"first_diagnostics_ms": round(1000 * (first_seen[uri] - start), 1),
+                "every_reachable_variant_ms": round(1000 * ((checked(compose, start) or start) - start), 1)}
         for k, (path, line) in enumerate(sites):
             uri = from_fs_path(path)
             original = Path(path).read_text(encoding="utf-8")
@@ -130,7 +154,8 @@ async def _lsp_run(shaders: Path, sites, timeout: float) -> tuple[list[float], i
                 versions[uri] = 1
                 client.text_document_did_open(types.DidOpenTextDocumentParams(
                     types.TextDocumentItem(uri, "glsl", 1, original)))
-                await until(lambda uri=uri: uri in published, 30)   # first open: cold resolve of the tree
+                opened = time.perf_counter()   # first open: wait until every reachable variant is checked
+                await until(lambda uri=uri, path=path, opened=opened: uri in published and checked(path, opened), 30)
 
             def hit(uri=uri, k=k, line=line):
                 got = published.get(uri)
@@ -153,11 +178,12 @@ async def _lsp_run(shaders: Path, sites, timeout: float) -> tuple[list[float], i
                 [types.TextDocumentContentChangeWholeDocument(original)]))
             await until(lambda uri=uri: not any("planted_" in d.message for d in published.get(uri, (0, []))[1]),
                         timeout)
+            tick()
     finally:
         await client.shutdown_async(None)
         client.exit(None)
         await client.stop()
-    return latencies, placed, missed
+    return latencies, placed, missed, cold
 
 
 def main(argv=None) -> int:
@@ -170,20 +196,29 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     shaders = ROOT / "shaders"
     sites = _sites(shaders, args.edits, args.seed)
-    compiled = _compiled_lines(shaders)
-    reachable = [(p_, n) for p_, n in sites if n in compiled.get(p_, ())]
-    latencies, placed, missed = asyncio.run(_lsp_run(shaders, reachable, args.timeout))
-    g_times, g_placed = [], 0
-    for k, (path, line) in enumerate(sites):
-        seconds, ok = _glslang(_plant(Path(path).read_text(encoding="utf-8"), line, k), line, k)
-        g_times.append(seconds)
-        g_placed += ok
+    # steps: the reachable lines, each planted error in the server, then each under glslang
+    with steps("lsp", 1 + 2 * len(sites)) as bar:
+        stage("reachable lines")
+        compiled = _compiled_lines(shaders)
+        reachable = [(p_, n) for p_, n in sites if n in compiled.get(p_, ())]
+        bar.set_total(1 + len(reachable) + len(sites))
+        tick()
+        stage("lsp")
+        latencies, placed, missed, cold = asyncio.run(_lsp_run(shaders, reachable, args.timeout))
+        stage("glslangValidator")
+        g_times, g_placed = [], 0
+        for k, (path, line) in enumerate(sites):
+            seconds, ok = _glslang(_plant(Path(path).read_text(encoding="utf-8"), line, k), line, k)
+            g_times.append(seconds)
+            g_placed += ok
+            tick()
     figures = {
         "edits": len(sites),
         "files": sorted({os.path.relpath(p_, shaders) for p_, _ in sites}),
         "in_reachable_code": len(reachable),
         "not_compiled_by_any_reachable_variant": [f"{os.path.relpath(p_, shaders)}:{n + 1}"
                                                   for p_, n in sites if (p_, n) not in reachable],
+        "lsp_cold_open_compose_frag": cold,
         "lsp": {"placed_on_line": placed, "missed": missed, **latency_summary(latencies)},
         "glslang_single_file": {"placed_on_line": g_placed, **latency_summary(g_times)},
     }
@@ -198,4 +233,7 @@ def main(argv=None) -> int:
         f = figures[key]
         print(f"{name:28} {f['placed_on_line']:>8} {f.get('p50_ms', '-'):>8} {f.get('p95_ms', '-'):>8} "
               f"{f.get('max_ms', '-'):>8}")
+    print(f"cold first open of compose.frag (fresh server): first diagnostics "
+          f"{cold['first_diagnostics_ms']:.0f} ms, every reachable variant checked "
+          f"{cold['every_reachable_variant_ms']:.0f} ms")
     return 0

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import interleaved_frames, save_results
+from benchmarks import interleaved_frames, note, save_results, stage, steps, tick
 
 ROOT = Path(__file__).resolve().parent.parent
 AUSTRIA_DEM = ROOT.parent / "shared" / "data" / "austria_dem_wgs84.tif"
@@ -68,7 +68,7 @@ def _scenes():
     try:
         out.append(("jacksboro", DemTileSource(load_jacksboro())))
     except EmbeddedDemUnavailableError as err:  # ships with matplotlib; absent: Austria only
-        print(f"bench pipeline: embedded DEM unavailable ({err})", file=sys.stderr)
+        note(f"bench pipeline: embedded DEM unavailable ({err})")
     return out
 
 
@@ -222,7 +222,14 @@ def bench_view(pipeline, camera, reps: int) -> dict:
     atmosphere["atmosphere_cost_ratio"] = (atmosphere["forward_atmosphere_ms"]
                                            / max(atmosphere["deferred_atmosphere_ms"], 1e-9))
     overdraw = count_fragments(pipeline, camera, configs["deferred phong"])
+    tick()
     return {"fig2": fig2, "fig3": fig3, "fig4": fig4, "atmosphere": atmosphere, "overdraw": overdraw}
+
+
+def view_steps(reps: int) -> int:
+    """The ticks of ``bench_view``: every configuration's frames (a warm-up + ``reps``), the
+    fragment counts."""
+    return len(configurations()) * (reps + 1) + 1
 
 
 def _fmt_range(ms, rng) -> str:
@@ -316,11 +323,11 @@ def plot(results: dict, directory: Path) -> list[Path]:
     colours = dict(zip(STAGE_ORDER, ("tab:blue", "tab:purple", "tab:gray", "tab:orange", "tab:green", "tab:red")))
     for i, label in enumerate(chosen):
         bottom = np.zeros(len(runs))
-        for stage in STAGE_ORDER:
-            vals = np.array([run["fig4"][label].get(stage, 0.0) for run in runs])
+        for part in STAGE_ORDER:
+            vals = np.array([run["fig4"][label].get(part, 0.0) for run in runs])
             if vals.any():
                 ax.bar(x + (i - (len(chosen) - 1) / 2) * width, vals, width * 0.95, bottom=bottom,
-                       color=colours[stage], label=stage if i == 0 or stage not in
+                       color=colours[part], label=part if i == 0 or part not in
                        {s for lab in chosen[:i] for s in runs[0]["fig4"][lab]} else None)
                 bottom += vals
     save(fig, ax, path)
@@ -359,20 +366,23 @@ def main(argv: list[str] | None = None) -> int:
     results = {"device": ctx.info["GL_RENDERER"], "reps": args.reps, "runs": [],
                "note": "no GPU machine: llvmpipe (software rasteriser on the CPU), CPU time around ctx.finish()"}
     started = time.perf_counter()
-    for name, source in scenes:
-        pipeline = Pipeline(ctx, source, profile=True)
-        try:
-            for size in sizes:
-                print(f"bench pipeline: {name} {size[0]}x{size[1]} ...", file=sys.stderr)
-                run = {"view": f"{name} {size[0]}x{size[1]}", "preset": name, "size": list(size)}
-                run.update(bench_view(pipeline, preset_camera(name, size), args.reps))
-                results["runs"].append(run)
-        finally:
-            pipeline.release()
-    results["seconds"] = time.perf_counter() - started
-    save_results("pipeline", results)
-    if not args.no_plots:
-        results["plots"] = [str(p.relative_to(ROOT)) for p in plot(results, PLOTS)]
+    with steps("pipeline", len(scenes) * len(sizes) * view_steps(args.reps) + (0 if args.no_plots else 1)):
+        for name, source in scenes:
+            pipeline = Pipeline(ctx, source, profile=True)
+            try:
+                for size in sizes:
+                    stage(f"{name} {size[0]}x{size[1]}")
+                    run = {"view": f"{name} {size[0]}x{size[1]}", "preset": name, "size": list(size)}
+                    run.update(bench_view(pipeline, preset_camera(name, size), args.reps))
+                    results["runs"].append(run)
+            finally:
+                pipeline.release()
+        results["seconds"] = time.perf_counter() - started
+        save_results("pipeline", results)
+        if not args.no_plots:
+            stage("plots")
+            results["plots"] = [str(p.relative_to(ROOT)) for p in plot(results, PLOTS)]
+            tick()
     if args.json:
         print(json.dumps(results, indent=1))
     else:

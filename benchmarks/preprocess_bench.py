@@ -18,7 +18,7 @@ import sys
 import tempfile
 import time
 
-from benchmarks import save_results
+from benchmarks import save_results, stage, steps, tick
 from benchmarks.corpus import corpus_lines, write_corpus
 
 DEFINES = {"FEATURE_A": "1", "QUALITY": "2"}
@@ -30,7 +30,14 @@ def _median_ms(fn, repeats: int) -> float:
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
+        tick()
     return statistics.median(times) * 1000.0
+
+
+def step_count(repeats: int) -> int:
+    """The ticks of ``measure``: each timed call (ours four ways, then glslang, pcpp, Mesa;
+    a tool that is missing ticks its share at once)."""
+    return 4 * repeats + 3 * max(5, repeats // 3)
 
 
 def measure(repeats: int = 30) -> dict:
@@ -49,6 +56,7 @@ def _measure(main: str, repeats: int) -> dict:
     warm_pp = Preprocessor()
     unit = warm_pp.preprocess(main, defines=DEFINES)
     res["output_lines"] = len(unit.lines)
+    stage("ours")
     res["ms"]["ours_cold"] = _median_ms(lambda: Preprocessor().preprocess(main, defines=DEFINES), repeats)
 
     def warm_walk():   # the walk of an unchanged tree (scans cached, include walks replayed)
@@ -58,11 +66,13 @@ def _measure(main: str, repeats: int) -> dict:
     res["ms"]["ours_unchanged"] = _median_ms(lambda: warm_pp.preprocess(main, defines=DEFINES), repeats)
     res["ms"]["ours_after_leaf_edit"], res["leaf_edit"] = _after_leaf_edit(warm_pp, main, repeats)
 
+    few = max(5, repeats // 3)
+    stage("glslang -E")
     glslang_path()
     cmd_defines = [f"-D{k}={v}" for k, v in DEFINES.items()]
     res["ms"]["glslang_E_process"] = _median_ms(lambda: subprocess.run(
         ["glslangValidator", "-E", *cmd_defines, main], capture_output=True, check=True),
-        max(5, repeats // 3))
+        few)
     rc, oracle_text = glslang_preprocess(main, defines=DEFINES)
     oracle = token_stream(oracle_text)
     _, ours_through_oracle = glslang_preprocess_text(unit.text)
@@ -72,7 +82,9 @@ def _measure(main: str, repeats: int) -> dict:
         import pcpp
     except ImportError:
         res["ms"]["pcpp"] = None
+        tick(few)
     else:
+        stage("pcpp")
         def run_pcpp():
             p = pcpp.Preprocessor()
             p.line_directive = None
@@ -84,7 +96,7 @@ def _measure(main: str, repeats: int) -> dict:
             out = io.StringIO()
             p.write(out)
             return out.getvalue()
-        res["ms"]["pcpp"] = _median_ms(run_pcpp, max(5, repeats // 3))
+        res["ms"]["pcpp"] = _median_ms(run_pcpp, few)
         res["same_tokens_as_oracle"]["pcpp"] = token_stream(run_pcpp()) == oracle
 
     try:
@@ -93,7 +105,9 @@ def _measure(main: str, repeats: int) -> dict:
     except Exception as err:  # a machine without GL still gets the other figures
         res["ms"]["mesa_compile"] = None
         res["mesa_error"] = str(err)
+        tick(few)
     else:
+        stage("Mesa compile")
         vert = "#version 330\nvoid main() { gl_Position = vec4(0.0); }\n"
 
         nonce = iter(range(10**9))
@@ -101,7 +115,7 @@ def _measure(main: str, repeats: int) -> dict:
         def compile_once():  # a fresh comment per compile defeats Mesa's shader cache
             text = unit.text + f"// nonce {next(nonce)} {time.time_ns()}\n"
             ctx.program(vertex_shader=vert, fragment_shader=text).release()
-        res["ms"]["mesa_compile"] = _median_ms(compile_once, max(5, repeats // 3))
+        res["ms"]["mesa_compile"] = _median_ms(compile_once, few)
         res["gl_renderer"] = ctx.info.get("GL_RENDERER")
         ctx.release()
 
@@ -137,6 +151,7 @@ def _after_leaf_edit(pp, main: str, repeats: int) -> tuple[float, dict]:
             times.append(time.perf_counter() - t0)
             spliced += unit is not next(iter(before.values()))[0]
             assert f"0.{k:04d} + " in unit.text
+            tick()
     finally:
         with open(leaf, "w") as fh:
             fh.write(original)
@@ -167,7 +182,8 @@ def main(argv) -> int:
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     parser.add_argument("--repeats", type=int, default=30)
     args = parser.parse_args(argv)
-    res = measure(args.repeats)
+    with steps("preprocess", step_count(args.repeats), "call"):
+        res = measure(args.repeats)
     save_results("preprocess", res)
     print(json.dumps(res) if args.json else render_table(res))
     return 0

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import interleaved_frames, save_results
+from benchmarks import interleaved_frames, save_results, stage, steps, tick
 from shaderkit.renderer.reference.uber import uber_handles
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -73,6 +73,7 @@ def bench_compile(ctx, source, camera) -> list[dict]:
             s = RenderSettings(overlay=mode)
             first = pipeline.render(camera, s).stats
             cached = pipeline.render(camera, s).stats
+            tick(2)
             rows.append({"overlay": mode, "name": name, "compiles": first.compiles,
                          "driver_link_ms": first.driver_link_ms, "driver_first_draw_ms": first.driver_first_draw_ms,
                          "first_frame_ms": first.total_ms, "cached_frame_ms": cached.total_ms,
@@ -132,6 +133,15 @@ def _scenes():
     return [(DEFAULT_PRESET, DemTileSource(load_jacksboro()))]
 
 
+def frame_count(scenes: int, sizes: int, reps: int) -> int:
+    """The frames of a run: per scene the compile cost's two per overlay (first size only), per
+    scene and size the uber pairs, the sorts and the qualities (a warm-up frame each)."""
+    from shaderkit.renderer.scene.settings import OVERLAY_NAMES
+
+    per_view = (len(OVERLAY_NAMES) + 1) * 2 * (1 + reps) + (3 + len(QUALITIES)) * (1 + reps)
+    return scenes * 2 * len(OVERLAY_NAMES) + scenes * sizes * per_view
+
+
 def _print(results: dict) -> None:
     p = print
     p(f"renderer benchmark on {results['device']} (CPU ms around ctx.finish(), median of {results['reps']})")
@@ -174,15 +184,16 @@ def main(argv: list[str] | None = None) -> int:
     sizes = SIZES[:1] if args.quick else SIZES
     results = {"device": ctx.info["GL_RENDERER"], "reps": args.reps, "runs": []}
     started = time.perf_counter()
-    for preset_name, source in scenes:
-        for i, size in enumerate(sizes):
-            camera = preset_camera(preset_name, size)
-            print(f"bench renderer: {preset_name} {size[0]}x{size[1]} ...", file=sys.stderr)
-            run = {"preset": preset_name, "size": f"{size[0]}x{size[1]}"}
-            if i == 0:  # driver work barely depends on the size: once per scene, cold
-                run["compile"] = bench_compile(ctx, source, camera)
-            run.update(bench_scene(ctx, source, camera, args.reps))
-            results["runs"].append(run)
+    with steps("renderer", frame_count(len(scenes), len(sizes), args.reps), "frame"):
+        for preset_name, source in scenes:
+            for i, size in enumerate(sizes):
+                camera = preset_camera(preset_name, size)
+                stage(f"{preset_name} {size[0]}x{size[1]}")
+                run = {"preset": preset_name, "size": f"{size[0]}x{size[1]}"}
+                if i == 0:  # driver work barely depends on the size: once per scene, cold
+                    run["compile"] = bench_compile(ctx, source, camera)
+                run.update(bench_scene(ctx, source, camera, args.reps))
+                results["runs"].append(run)
     results["seconds"] = time.perf_counter() - started
     save_results("renderer", results)
     if args.json:

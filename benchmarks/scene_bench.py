@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from benchmarks import save_results
+from benchmarks import save_results, stage, steps, tick
 from shaderkit.renderer.reference.solar import direction_error_deg, pvlib_reference, random_cases
 
 ALGORITHMS = ("suncalc", "spa")
@@ -33,15 +33,24 @@ def _median_s(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
+def step_count(repeats: int, frames: int) -> int:
+    """The ticks of a run: the reference, per algorithm its error and scalar calls and each
+    vector repeat, pvlib's time; then every frame of the height lines."""
+    return 1 + len(ALGORITHMS) * (2 + repeats) + 1 + len(VARIANTS) * (2 + frames)
+
+
 def measure_sun(n: int, repeats: int, seed: int = 0) -> dict:
     from shaderkit.renderer.scene.sun import delta_t_seconds, sun_position
 
     t, lat, lon = random_cases(n, seed)
     when = np.asarray(t * 1e6, "datetime64[us]")
     dt = delta_t_seconds(t)
+    stage("sun reference (pvlib)")
     ref = pvlib_reference(t, lat, lon, dt)
+    tick()
     rows = {}
     for algorithm in ALGORITHMS:
+        stage(f"sun {algorithm}")
         def vector():
             return sun_position(when, lat, lon, tz="UTC", algorithm=algorithm, delta_t=dt)
 
@@ -50,14 +59,22 @@ def measure_sun(n: int, repeats: int, seed: int = 0) -> dict:
 
         pos = vector()
         err = direction_error_deg(pos.azimuth, pos.zenith, ref["azimuth"].to_numpy(), ref["zenith"].to_numpy())
-        vector_s = min(_median_s(vector, 1) for _ in range(repeats))
-        rows[algorithm] = {"scalar_call_us": _median_s(scalar, 200) * 1e6,
+        tick()
+        vector_s = float("inf")
+        for _ in range(repeats):
+            vector_s = min(vector_s, _median_s(vector, 1))
+            tick()
+        scalar_s = _median_s(scalar, 200)
+        tick()
+        rows[algorithm] = {"scalar_call_us": scalar_s * 1e6,
                            "per_1e5_instants_ms": vector_s * 1e3 * 1e5 / n,
                            "max_error_deg": float(err.max()), "mean_error_deg": float(err.mean())}
+    stage("sun pvlib")
     rows["pvlib spa_python (reference)"] = {
         "scalar_call_us": None, "max_error_deg": 0.0, "mean_error_deg": 0.0,
         "per_1e5_instants_ms": _median_s(lambda: pvlib_reference(t, lat, lon, dt), max(1, repeats - 1))
         * 1e3 * 1e5 / n}
+    tick()
     return {"instants": n, "seed": seed, "rows": rows}
 
 
@@ -75,12 +92,15 @@ def measure_height_lines(frames: int, size=(480, 270)) -> dict:
     rows = {}
     try:
         for name, mode in VARIANTS.items():
+            stage(f"height lines {name}")
             settings = RenderSettings(height_lines=mode)
             for _ in range(2):  # compile, upload
                 pipeline.render(camera, settings)
+                tick()
             compose, total = [], []
             for _ in range(frames):
                 stats = pipeline.render(camera, settings).stats
+                tick()
                 compose.append(stats.stages_ms["compose"])
                 total.append(stats.total_ms)
             rows[name] = {"compose_ms": statistics.median(compose), "frame_ms": statistics.median(total)}
@@ -127,7 +147,8 @@ def main(argv=None) -> int:
     except ImportError:
         print("shaderkit bench scene: pvlib is needed for the reference (pip install pvlib)", file=sys.stderr)
         return 2
-    res = {"sun": measure_sun(args.instants, args.repeats), "height_lines": measure_height_lines(args.frames)}
+    with steps("scene", step_count(args.repeats, args.frames)):
+        res = {"sun": measure_sun(args.instants, args.repeats), "height_lines": measure_height_lines(args.frames)}
     save_results("scene", res)
     print(json.dumps(res) if args.json else render_table(res))
     return 0

@@ -31,7 +31,7 @@ import sys
 import tempfile
 import time
 
-from benchmarks import latency_summary, save_results
+from benchmarks import latency_summary, python_child, save_results, stage, steps, tick
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ROOT = os.path.join(REPO, "shaders")
@@ -97,7 +97,7 @@ def probe_main(argv) -> None:
 
 def _child(fn: str, *args: str, stderr=None) -> subprocess.Popen:
     code = f"import sys; from benchmarks.server_bench import {fn}; {fn}(sys.argv[1:])"
-    return subprocess.Popen([sys.executable, "-c", code, *args], cwd=REPO, stdin=subprocess.PIPE,
+    return subprocess.Popen([*python_child(code), *args], cwd=REPO, stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, stderr=stderr, text=True, bufsize=1)
 
 
@@ -328,6 +328,7 @@ CASES = {"closed-waiters": case_closed_waiters, "deep-json": case_deep_json,
 def abuse(names: list[str], seconds: float) -> dict:
     out = {}
     for name in names:
+        stage(f"abuse: {name}")
         srv = Server({"watch": False, "variants": "defaults"})
         probe = _child("probe_main", srv.url, str(seconds + 30))
         try:
@@ -342,6 +343,7 @@ def abuse(names: list[str], seconds: float) -> dict:
         res["probe"] = json.loads(lines[-1]) if lines else {"n": 0}
         res["server_log"] = log
         out[name] = res
+        tick()
     return out
 
 
@@ -371,8 +373,13 @@ def _measure(base: str, blob_path: str, seconds: float, connections: int, tool: 
         resp.read()
         etag, modified = resp.headers.get("ETag"), resp.headers.get("Last-Modified")
     validators = {"If-None-Match": etag} if etag else {"If-Modified-Since": modified}
-    run = (lambda u, h: _wrk(u, h, seconds, connections)) if tool == "wrk" else \
+    load = (lambda u, h: _wrk(u, h, seconds, connections)) if tool == "wrk" else \
         (lambda u, h: asyncio.run(_aiohttp_load(u, h, seconds, connections)))
+
+    def run(url, headers):
+        res = load(url, headers)
+        tick()
+        return res
     return {"manifest_304": run(base + "/manifest.json", validators), "blob": run(base + blob_path, {})}
 
 
@@ -396,11 +403,14 @@ def throughput(seconds: float, connections: int) -> dict:
         digest = variants[next(iter(variants))]["gl330"]["stages"]["fragment"]
         out["blob_bytes"] = os.path.getsize(os.path.join(dist, "blobs", digest + ".glsl"))
         for name, cls in (("nginx", Nginx), ("http.server", PythonHttpServer)):
+            stage(f"throughput: {name}")
             try:
                 with cls(dist) as srv:
                     out[name] = _measure(srv.url, f"/blobs/{digest}.glsl", seconds, connections, tool)
             except StaticServerUnavailable as err:
                 out[name] = {"unavailable": str(err)}
+                tick(2)
+        stage("throughput: shaderkit serve")
         srv = Server({"watch": False, "variants": "defaults"})
         try:
             out["shaderkit serve"] = _measure(srv.url, f"/blob/{digest}", seconds, connections, tool)
@@ -429,10 +439,12 @@ def main(argv) -> int:
     if unknown:
         parser.error(f"unknown case(s) {sorted(unknown)}")
     out: dict = {"cpus": os.cpu_count(), "goals": GOALS}
-    if not args.skip_abuse:
-        out["abuse"] = abuse(names, args.case_seconds)
-    if not args.skip_throughput:
-        out["throughput"] = throughput(args.seconds, args.connections)
+    # steps: each abuse case, each throughput measure (2 per server: manifest 304, blob)
+    with steps("server", (0 if args.skip_abuse else len(names)) + (0 if args.skip_throughput else 6)):
+        if not args.skip_abuse:
+            out["abuse"] = abuse(names, args.case_seconds)
+        if not args.skip_throughput:
+            out["throughput"] = throughput(args.seconds, args.connections)
     out["met"] = _met(out)
     save_results("server", out)
     print(json.dumps(out) if args.json else _table(out))

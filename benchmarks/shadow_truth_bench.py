@@ -24,7 +24,7 @@ import sys
 
 import numpy as np
 
-from benchmarks import save_results
+from benchmarks import save_results, stage, steps, tick
 from benchmarks.aoshadow_bench import AUSTRIA_DEM, _median_frames
 from benchmarks.effects_bench import CSM_FIXES, SUN_AZIMUTH, _light
 
@@ -44,7 +44,9 @@ def _view(pipeline, dem, source, preset: str, elevation: float) -> dict:
 
     camera = preset_camera(preset, SIZE)
     base = RenderSettings(sun_light_dir=_light(elevation))
+    stage(f"{preset} {elevation:g} deg: ground truths")
     frame = pipeline.render(camera, base)
+    tick()
     pos = pipeline.targets.gbuffer.read_all("position").astype(np.float64)
     lattice = np.zeros(pos.shape[:2], bool)
     lattice[2::4, 2::4] = True
@@ -63,18 +65,22 @@ def _view(pipeline, dem, source, preset: str, elevation: float) -> dict:
                 & (world[..., 1] >= b.ymin) & (world[..., 1] < b.ymax)] = t.z
     zooms = sorted(set(np.unique(zoom_at[judged]).tolist()) - {-1})
     truths = {"dem": shadow_on(gt.Heightfield.from_dem(dem, lat, lon, TILE_EXTENT_M))}
+    tick()
     on_tiles = np.zeros_like(judged)
     for z in zooms:
         here = zoom_at == z
         on_tiles[here] = shadow_on(gt.Heightfield.from_tiles(source, lat, lon, TILE_EXTENT_M, z))[here]
+    tick()
     truths[f"tiles z{'/'.join(map(str, zooms))}"] = on_tiles
 
     shadowed, cost = {}, {}
     _, plain = _median_frames(pipeline, camera, base, 3)
     for name, kw in METHODS.items():
+        stage(f"{preset} {elevation:g} deg: {name}")
         _, stages = _median_frames(pipeline, camera, base.replace(**kw), 3)
         cost[name] = stages.get("shadows", 0.0) + stages["compose"] - plain["compose"]
         shadowed[name] = pipeline.render(camera, base.replace(shadow_readout=True, **kw)).image[..., 0] > 127
+        tick()
     n = int(judged.sum())
     rows = [{"method": m, "truth": t, "time_ratio": cost[m] / cost["csm original"],
              "false_lit": float((judged & truth & ~s).sum() / n), "false_shadow": float((judged & ~truth & s).sum() / n)}
@@ -82,6 +88,9 @@ def _view(pipeline, dem, source, preset: str, elevation: float) -> dict:
     fix_only = judged & ~truths["dem"] & shadowed["csm all fixes"] & ~shadowed["csm original"]
     return {"preset": preset, "elevation": elevation, "pixels": n, "zooms": zooms, "rows": rows,
             "fix_only_false_shadow": int(fix_only.sum()), "of_them_shadowed_on_tiles": int((fix_only & on_tiles).sum())}
+
+
+STEPS_PER_VIEW = 3 + 4 + len(METHODS) * 5   # frame, truths; plain and each method x (1 + 3), readout
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -102,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     pipeline = Pipeline(ctx, source, profile=True)
     device = ctx.info["GL_RENDERER"]
     try:
-        views = [_view(pipeline, dem, source, preset, elevation) for preset, elevation in VIEWS]
+        with steps("shadowtruth", len(VIEWS) * STEPS_PER_VIEW):
+            views = [_view(pipeline, dem, source, preset, elevation) for preset, elevation in VIEWS]
     finally:
         pipeline.release()
         ctx.release()

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from benchmarks import save_results
+from benchmarks import save_results, stage, steps, tick
 from shaderkit.renderer.reference.solar import direction_error_deg, pvlib_reference, random_cases
 
 
@@ -26,7 +26,13 @@ def _best_rate(fn, n: int, repeats: int) -> float:
         t0 = time.perf_counter()
         fn()
         best = min(best, time.perf_counter() - t0)
+        tick()
     return n / best
+
+
+def step_count(repeats: int) -> int:
+    """The ticks of ``measure``: the reference, then every timed repeat."""
+    return 1 + 2 * repeats + max(1, repeats - 1)
 
 
 def measure(n: int = 100_000, repeats: int = 3, seed: int = 0) -> dict:
@@ -36,7 +42,9 @@ def measure(n: int = 100_000, repeats: int = 3, seed: int = 0) -> dict:
 
     t, lat, lon = random_cases(n, seed)
     dt = delta_t_seconds(t)
+    stage("reference (pvlib)")
     ref = pvlib_reference(t, lat, lon, dt)
+    tick()
     ref_az, ref_zen, ref_app = (ref[k].to_numpy() for k in ("azimuth", "zenith", "apparent_zenith"))
     rows = {}
 
@@ -44,9 +52,11 @@ def measure(n: int = 100_000, repeats: int = 3, seed: int = 0) -> dict:
         rows[name] = {"instants_per_s": rate, "max_error_deg": float(err.max()),
                       "mean_error_deg": float(err.mean())}
 
+    stage("suncalc")
     az, zen = suncalc_angles(t, lat, lon)
     row("suncalc (original)", _best_rate(lambda: suncalc_angles(t, lat, lon), n, repeats),
         direction_error_deg(az, zen, ref_az, ref_zen))
+    stage("spa")
     az, zen = spa_angles(t, lat, lon, delta_t=dt)
     row("spa (ours, truncated)", _best_rate(lambda: spa_angles(t, lat, lon, delta_t=dt), n, repeats),
         direction_error_deg(az, zen, ref_az, ref_zen))
@@ -54,6 +64,7 @@ def measure(n: int = 100_000, repeats: int = 3, seed: int = 0) -> dict:
     rows["spa (ours, truncated) apparent"] = {
         "instants_per_s": None, **{k: float(f(direction_error_deg(az, app, ref_az, ref_app)))
                                    for k, f in (("max_error_deg", np.max), ("mean_error_deg", np.mean))}}
+    stage("pvlib")
     row("pvlib spa_python (numpy)", _best_rate(lambda: pvlib_reference(t, lat, lon, dt), n,
                                                max(1, repeats - 1)), np.zeros(1))
     return {"instants": n, "seed": seed, "years": [2000, 2050], "pvlib": pvlib.__version__,
@@ -83,7 +94,8 @@ def main(argv=None) -> int:
         print("shaderkit bench sun: pvlib is needed for the reference (pip install pvlib)",
               file=sys.stderr)
         return 2
-    res = measure(args.instants, args.repeats, args.seed)
+    with steps("sun", step_count(args.repeats)):
+        res = measure(args.instants, args.repeats, args.seed)
     save_results("sun", res)
     print(json.dumps(res) if args.json else render_table(res))
     return 0

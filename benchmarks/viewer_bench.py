@@ -29,7 +29,7 @@ import sys
 import tempfile
 import time
 
-from benchmarks import save_results
+from benchmarks import save_results, stage, steps, tick
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LINE = "out_color = vec4(colour, 1.0);"
@@ -113,15 +113,19 @@ def _render_frames(size: str, frames: int, warmup: int) -> float:
 
 def measure_frames(display, size: str, frames: int, warmup: int, tmp: str) -> dict:
     """render, the viewer, render again (the machine is shared: the two brackets show the drift)."""
+    stage(f"frames {size}")
     before = _render_frames(size, frames, warmup)
+    tick()
     report = os.path.join(tmp, f"frames-{size}.json")
     subprocess.run(_view_cmd(size, "--frames", str(frames + warmup), "--report", report, "--no-watch"),
                    env=_env(display), check=True, capture_output=True, timeout=600)
+    tick()
     with open(report) as fh:
         doc = json.load(fh)
     viewer_ms = _median_interval(doc["frame_times"], warmup)
     pipeline_ms = statistics.median(doc["frame_ms"][warmup:])
     after = _render_frames(size, frames, warmup)
+    tick()
     render_ms = (before + after) / 2
     return {"size": size, "frames": frames, "viewer_frame_ms": viewer_ms, "viewer_pipeline_ms": pipeline_ms,
             "render_frame_ms": render_ms, "render_before_after_ms": [before, after],
@@ -142,6 +146,7 @@ def measure_latency(display, size: str, edits: int, on_demand: bool, tmp: str) -
         original = fh.read()
     report = os.path.join(tmp, f"latency-{on_demand}.json")
     args = ["--shaders", root, "--report", report] + (["--on-demand"] if on_demand else [])
+    stage(f"latency, {'on demand' if on_demand else 'continuous'}")
     with _running_viewer(display, size, *args):
         time.sleep(1.5)   # the first frames (compiles, uploads) are done
         writes = []
@@ -151,6 +156,7 @@ def measure_latency(display, size: str, edits: int, on_demand: bool, tmp: str) -
             with open(compose, "w") as fh:
                 fh.write(text)
             time.sleep(0.6)
+            tick()
     with open(report) as fh:
         doc = json.load(fh)
     start = doc["clock_start"]
@@ -191,12 +197,14 @@ def _cpu_seconds(pid: int) -> float:
 def measure_idle(display, size: str, seconds: float) -> dict:
     out = {}
     for mode, extra in (("on demand", ["--on-demand"]), ("continuous", [])):
+        stage(f"idle CPU, {mode}")
         with _running_viewer(display, size, "--no-watch", *extra) as proc:
             time.sleep(2.0)
             c0, t0 = _cpu_seconds(proc.pid), time.perf_counter()
             time.sleep(seconds)
             c1, t1 = _cpu_seconds(proc.pid), time.perf_counter()
         out[mode] = (c1 - c0) / (t1 - t0)
+        tick()
     return {"size": size, "seconds": seconds, "cpu_per_s_on_demand": out["on demand"],
             "cpu_per_s_continuous": out["continuous"]}
 
@@ -233,9 +241,12 @@ def main(argv=None) -> int:
         print("shaderkit bench viewer: --frames >= 2, --edits >= 1, --idle-s > 0", file=sys.stderr)
         return 2
     display, xvfb = _xvfb()
+    sizes = args.sizes.split(",")
     try:
-        with tempfile.TemporaryDirectory(prefix="shaderkit-viewer-bench-") as tmp:
-            res = {"frames": [measure_frames(display, s, args.frames, 3, tmp) for s in args.sizes.split(",")],
+        # steps: per size render, view, render; each edit of both loop modes; each idle mode
+        with steps("viewer", 3 * len(sizes) + 2 * args.edits + 2), \
+                tempfile.TemporaryDirectory(prefix="shaderkit-viewer-bench-") as tmp:
+            res = {"frames": [measure_frames(display, s, args.frames, 3, tmp) for s in sizes],
                    "latency": [measure_latency(display, args.latency_size, args.edits, mode, tmp)
                                for mode in (False, True)],
                    "idle": measure_idle(display, args.latency_size, args.idle_s)}
