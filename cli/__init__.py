@@ -136,7 +136,8 @@ def cmd_build(args) -> int:
     from shaderkit.build import build_bundle
 
     counts = build_bundle(_manifest_path(_root(args)), _variant_selection(args.variants),
-                          targets=None if args.target in (None, "all") else [args.target], out_dir=args.out)
+                          targets=None if args.target in (None, "all") else [args.target], out_dir=args.out,
+                          format=args.format)
     for warning in counts.get("warnings", ()):
         print(warning, file=sys.stderr)
     return 0
@@ -238,12 +239,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_variants)
 
     p = sub.add_parser("build", help="write a reproducible bundle of the manifest's variants "
-                                     "(--variants all: residual texts + a variant table)")
+                                     "(residual texts + a variant table; --format texts: every variant's texts)")
     p.add_argument("--root", default=None, help=ROOT_HELP)
     p.add_argument("--out", default="dist")
     p.add_argument("--target", choices=("gl330", "es300", "all"), default=None)
     p.add_argument("--variants", default="used", metavar="used|all|defaults|SET[,SET]|FILE",
                    help=VARIANTS_HELP + " (default: used)")
+    p.add_argument("--format", choices=("matrix", "texts"), default="matrix",
+                   help="matrix (default): one residual text per stage and target and a table of the "
+                        "variants, a client sets the define lines; texts: every variant's flattened texts")
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("remap", help="map a driver log for FILE's flattened source back to the sources")

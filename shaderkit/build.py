@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from dataclasses import dataclass, field
 
 from .bundle import bundle_document, variant_name, write_bundle  # noqa: F401 -- their old home
@@ -64,44 +65,74 @@ def select_keys(resolver: VariantResolver, program, which) -> list[VariantKey]:
     return sorted(set(keys))
 
 
-def build_bundle(manifest_path: str, which="used", targets=None, out_dir: str = "dist") -> dict:
+def build_bundle(manifest_path: str, which="used", targets=None, out_dir: str = "dist",
+                 format: str = "matrix") -> dict:
     """``shaderkit build``: resolve the selection and write its bundle; returns counts.
 
-    ``all`` writes the matrix format (``shaderkit.matrix_bundle``): one residual per stage and a
-    variant table, from one preprocess per stage file; the others resolve key by key into
-    format 1.  Either is written whole to a temporary folder and renamed over ``out_dir``.
+    ``format`` "matrix" (the default) writes the matrix format (``shaderkit.matrix_bundle``):
+    one residual per stage and target and a table of the selected variants (``all``: the full
+    matrix), from one preprocess per stage file; "texts" resolves the selection key by key into
+    format 1, every variant's flattened texts (so does a matrix build whose stage has no
+    residual, with a note).  Either is written whole to a temporary folder renamed over
+    ``out_dir``.
     """
     from .matrix import Matrix
-    from .matrix_bundle import matrix_document, write_matrix_bundle
+    from .matrix_bundle import ResidualUnavailable, matrix_document, write_matrix_bundle
     from .progress import Progress
 
-    if which != "all":
-        builder = IncrementalBuilder(manifest_path, variants=which, targets=targets)
-        total = len(builder.targets) * sum(len(select_keys(builder.resolver, p, which))
-                                           for p in builder.manifest.programs.values())
+    if format not in ("matrix", "texts"):
+        raise UsageError(f"--format {format!r}: want matrix or texts")
+    if format == "texts":
+        return _build_texts(manifest_path, which, targets, out_dir)
+    manifest = load_manifest(manifest_path)
+    targets = tuple(sorted(targets or manifest.targets))
+    resolver = VariantResolver(manifest)
+    matrix = Matrix(resolver)
+    if which == "all":
+        selection = None
+        total = sum(manifest.scenes.count_valid(list(p.axes)) for p in manifest.programs.values())
+    else:
+        selection = {p.name: [k.defines for k in select_keys(resolver, p, which)]
+                     for p in manifest.programs.values()}
+        total = sum(map(len, selection.values()))
         if total == 0:   # an empty bundle is an error, not a success
             raise UsageError(f"--variants {which if isinstance(which, str) else 'FILE'}: the selection "
                              f"reaches no variant of {manifest_path}")
-        with Progress(total, "build", "variant") as bar:
-            builds = builder.build(bar.update)
-            counts = write_bundle(builds, builder.manifest, out_dir)
-            counts["programs"] = len({(t, b.program_hash) for (_, t), b in builds.items()})
-            bar.summary = (f"wrote {out_dir}: {counts['variants']} variant(s), {counts['programs']} "
-                           f"program(s), {counts['blobs']} unique text(s), {counts['files_written']} "
-                           f"file(s) changed in {bar.seconds:.1f} s")
-        counts["warnings"] = list(builder.manifest.scenes.warnings)
-        return counts
-    manifest = load_manifest(manifest_path)
-    targets = tuple(sorted(targets or manifest.targets))
-    matrix = Matrix(VariantResolver(manifest))
-    total = sum(manifest.scenes.count_valid(list(p.axes)) for p in manifest.programs.values()) * len(targets)
-    with Progress(total, "build --variants all", "variant") as bar:
-        doc, units = matrix_document(matrix, targets, bar.update)
-        counts = write_matrix_bundle(doc, units, manifest.root, out_dir)
-        bar.summary = (f"wrote {out_dir}: {counts['variants']} variant(s), {counts['programs']} program(s), "
-                       f"{counts['blobs']} residual text(s), {counts['bytes'] / 1e3:,.0f} kB, "
-                       f"{counts['files_written']} file(s) changed in {bar.seconds:.1f} s")
+    label = "build --variants all" if which == "all" else "build"
+    try:
+        with Progress(total * len(targets), label, "variant") as bar:
+            doc, units = matrix_document(matrix, targets, bar.update, selection)
+            counts = write_matrix_bundle(doc, units, manifest.root, out_dir)
+            bar.summary = (f"wrote {out_dir}: {counts['variants']} variant(s), {counts['programs']} program(s), "
+                           f"{counts['blobs']} residual text(s), {counts['bytes'] / 1e3:,.0f} kB, "
+                           f"{counts['files_written']} file(s) changed in {bar.seconds:.1f} s")
+    except ResidualUnavailable as err:
+        if selection is None:
+            raise
+        print(f"shaderkit: {err}: writing every variant's texts (--format texts)", file=sys.stderr)
+        return _build_texts(manifest_path, which, targets, out_dir)
     counts["warnings"] = list(manifest.scenes.warnings)
+    return counts
+
+
+def _build_texts(manifest_path: str, which, targets, out_dir: str) -> dict:
+    """Format 1: every selected variant's flattened texts, resolved key by key."""
+    from .progress import Progress
+
+    builder = IncrementalBuilder(manifest_path, variants=which, targets=targets)
+    total = len(builder.targets) * sum(len(select_keys(builder.resolver, p, which))
+                                       for p in builder.manifest.programs.values())
+    if total == 0:   # an empty bundle is an error, not a success
+        raise UsageError(f"--variants {which if isinstance(which, str) else 'FILE'}: the selection "
+                         f"reaches no variant of {manifest_path}")
+    with Progress(total, "build", "variant") as bar:
+        builds = builder.build(bar.update)
+        counts = write_bundle(builds, builder.manifest, out_dir)
+        counts["programs"] = len({(t, b.program_hash) for (_, t), b in builds.items()})
+        bar.summary = (f"wrote {out_dir}: {counts['variants']} variant(s), {counts['programs']} "
+                       f"program(s), {counts['blobs']} unique text(s), {counts['files_written']} "
+                       f"file(s) changed in {bar.seconds:.1f} s")
+    counts["warnings"] = list(builder.manifest.scenes.warnings)
     return counts
 
 

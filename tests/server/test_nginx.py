@@ -18,7 +18,6 @@ import pytest
 from shaderkit import cli
 from shaderkit.renderer.reload.client import ReloadClient, compile_revision
 from shaderkit.server.static_servers import Nginx, StaticServerUnavailable, nginx_path
-from shaderkit.variants import program_hash
 
 pytestmark = pytest.mark.asyncio
 
@@ -69,8 +68,9 @@ async def test_the_client_follows_a_bundle_on_nginx(project, tmp_path, nginx, gl
         assert rev is not None and client.static and (rev.number, rev.epoch) == (1, "static")
         for h, text in rev.texts.items():
             assert (dist / "blobs" / f"{h}.glsl").read_text() == text
-        by_hash, _ = rev.reload_args("gl330")
-        assert all(program_hash(units) == h for h, units in by_hash.items())
+        assert rev.is_matrix                       # build's default: residuals and a variant table
+        by_hash, keys = rev.reload_args("gl330")
+        assert sorted(k.program for k in keys) == ["main", "other"] and set(keys.values()) == set(by_hash)
         assert all(r.ok for r in compile_revision(rev, gl_context, "gl330"))
 
         await asyncio.sleep(0.3)

@@ -193,3 +193,23 @@ def test_ctrl_c_stops_at_once_with_130_and_no_traceback(tmp_path, command):
     assert stopped < 1.0, stopped
     if command[0] == "build":
         assert _digest(out) == before and _leftovers(tmp_path) == []
+
+
+def test_build_writes_the_matrix_of_the_default_sets_and_texts_on_request(project, tmp_path):
+    """``build``'s default: residuals and a table of the reachable variants, whose program
+    hashes are those of every variant's texts (``--format texts``)."""
+    import json
+
+    from shaderkit.bundle import FORMAT, variant_entry
+
+    build_bundle(str(project / "programs.toml"), "used", out_dir=str(tmp_path / "m"))
+    build_bundle(str(project / "programs.toml"), "used", out_dir=str(tmp_path / "t"), format="texts")
+    matrix = json.loads((tmp_path / "m" / "manifest.json").read_text())
+    texts = json.loads((tmp_path / "t" / "manifest.json").read_text())
+    assert (matrix["format"], texts["format"]) == (MATRIX_FORMAT, FORMAT)
+    for name, entry in texts["programs"].items():
+        for variant, per_target in entry["variants"].items():
+            for target, v in per_target.items():
+                assert variant_entry(matrix["programs"][name], variant, target)["program"] == v["program"]
+    assert sum(len(t["variants"]) for e in matrix["programs"].values() for t in e["targets"].values()) == \
+        sum(len(per) for e in texts["programs"].values() for per in e["variants"].values())
