@@ -163,6 +163,12 @@ class SceneModel:
 
         Only ``relevant`` axes (default: all) are varied; the others stay at their defaults.
         """
+        for _, _, frame in self.labelled_frames(sets, relevant)[2]:
+            yield frame
+
+    def labelled_frames(self, sets: list[VariantSet] | None = None, relevant: set | None = None):
+        """``frames`` with what made each: (group names, toggle names, [(the set chosen per group
+        or None, the toggle values, the normalised frame), ...])."""
         sets = list(self.sets.values()) if sets is None else sets
         relevant = set(self.axes) if relevant is None else relevant
         by_group: dict[str, list] = {}
@@ -171,6 +177,7 @@ class SceneModel:
                 by_group.setdefault(s.group, []).append(s)
         toggles = [(a, v) for a, v in self.toggles.items() if a in relevant]
         defaults = {a.name: a.default for a in self.axes.values()}
+        rows = []
         for choice in itertools.product(*([None] + g for g in by_group.values())):
             base = dict(defaults)
             for s in choice:
@@ -179,7 +186,8 @@ class SceneModel:
             for combo in itertools.product(*(v for _, v in toggles)):
                 frame = dict(base)
                 frame.update(zip((a for a, _ in toggles), combo))
-                yield self.normalize(frame)
+                rows.append((choice, combo, self.normalize(frame)))
+        return list(by_group), [a for a, _ in toggles], rows
 
     def relevant_axes(self, axis_names) -> set[str]:
         """The axes whose values can change these axes' normalised values."""

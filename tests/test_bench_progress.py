@@ -13,7 +13,6 @@ import fcntl
 import json
 import os
 import pty
-import select
 import signal
 import struct
 import subprocess
@@ -24,6 +23,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.pty_support import read_until
+
 ROOT = Path(__file__).resolve().parents[1]
 CLI = ROOT / "cli.py"
 
@@ -32,21 +33,6 @@ pytest.importorskip("pvlib")  # bench sun's reference
 
 def _env(tmp_path) -> dict:
     return dict(os.environ, SHADERKIT_BENCH_RESULTS=str(tmp_path / "results"), PYTHONPATH=str(ROOT))
-
-
-def _read_until(fd: int, needle: bytes, timeout: float) -> bytes:
-    out, end = b"", time.monotonic() + timeout
-    while needle not in out and time.monotonic() < end:
-        ready, _, _ = select.select([fd], [], [], 0.1)
-        if ready:
-            try:
-                chunk = os.read(fd, 65536)
-            except OSError:   # the child closed the terminal
-                break
-            if not chunk:
-                break
-            out += chunk
-    return out
 
 
 def _wait_loaded(pid: int, library: str, timeout: float) -> None:
@@ -89,7 +75,7 @@ def test_terminal_shows_a_bar_with_counts_and_eta_then_the_table(tmp_path):
                                  "--repeats", "3"], _env(tmp_path))
     try:
         out, _ = proc.communicate(timeout=120)
-        err = _read_until(master, b"\0", 2).decode(errors="replace")
+        err = read_until(master, b"\0", 2).decode(errors="replace")
     finally:
         os.close(master)
     assert proc.returncode == 0, err
@@ -104,7 +90,7 @@ def test_ctrl_c_exits_130_at_once_without_traceback(tmp_path, terminal):
     args = [sys.executable, str(CLI), "bench", "sun", "--instants", "20000", "--repeats", "500"]
     if terminal:
         proc, master = _on_terminal(args, _env(tmp_path))
-        err = _read_until(master, b"%|", 60)       # the bar: the measurement has started
+        err = read_until(master, b"%|", 60)       # the bar: the measurement has started
         assert b"%|" in err, err
         time.sleep(0.3)
     else:
@@ -120,7 +106,7 @@ def test_ctrl_c_exits_130_at_once_without_traceback(tmp_path, terminal):
     finally:
         stopped = time.monotonic() - sent
         if terminal:
-            rest = _read_until(master, b"\0", 1)
+            rest = read_until(master, b"\0", 1)
             os.close(master)
     text = (err + rest if terminal else rest).decode(errors="replace")
     assert proc.returncode == 130, text

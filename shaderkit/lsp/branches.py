@@ -11,7 +11,6 @@ enclosing conditional is still open.  The outcomes are then told per variant set
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 
 from ..errors import ShaderkitError
@@ -227,23 +226,7 @@ class BranchOracle:
 def _frames(scenes, relevant: set):
     """(set choice per group, toggle values, normalised frame) over the sets and toggles that
     touch ``relevant`` axes; the group and toggle names come first."""
-    by_group: dict[str, list] = {}
-    for s in scenes.sets.values():
-        if any(a in relevant for a, _ in s.values):
-            by_group.setdefault(s.group, []).append(s)
-    toggles = [(a, v) for a, v in scenes.toggles.items() if a in relevant]
-    defaults = {a.name: a.default for a in scenes.axes.values()}
-    rows = []
-    for choice in itertools.product(*([None] + g for g in by_group.values())):
-        base = dict(defaults)
-        for s in choice:
-            if s is not None:
-                base.update(s.values)
-        for combo in itertools.product(*(v for _, v in toggles)):
-            frame = dict(base)
-            frame.update(zip((a for a, _ in toggles), combo))
-            rows.append((choice, combo, scenes.normalize(frame)))
-    return list(by_group), [a for a, _ in toggles], rows
+    return scenes.labelled_frames(None, relevant)
 
 
 def _outcome_text(group: Group, outcome: tuple) -> str:

@@ -9,7 +9,6 @@ import json
 import os
 import pty
 import resource
-import select
 import signal
 import struct
 import subprocess
@@ -27,6 +26,7 @@ from shaderkit.matrix import matrix_keys
 from shaderkit.matrix_bundle import MATRIX_FORMAT, matrix_variant, variant_code, variant_text
 from shaderkit.programs import load_manifest
 from shaderkit.variants import VariantResolver
+from tests.pty_support import read_until
 from tests.shaderkit.test_variants import MANIFEST, SOURCES
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -146,21 +146,6 @@ def test_a_failed_write_leaves_the_previous_bundle_as_it_was(project, tmp_path, 
     assert _digest(out) != before and _leftovers(tmp_path) == []
 
 
-def _read_until(fd: int, needle: bytes, timeout: float) -> bytes:
-    out, end = b"", time.monotonic() + timeout
-    while needle not in out and time.monotonic() < end:
-        ready, _, _ = select.select([fd], [], [], 0.1)
-        if ready:
-            try:
-                chunk = os.read(fd, 65536)
-            except OSError:   # the child closed the terminal
-                break
-            if not chunk:
-                break
-            out += chunk
-    return out
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("command", [["variants"], ["build", "--variants", "all"]])
 def test_ctrl_c_stops_at_once_with_130_and_no_traceback(tmp_path, command):
@@ -178,13 +163,13 @@ def test_ctrl_c_stops_at_once_with_130_and_no_traceback(tmp_path, command):
     proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=slave, cwd=ROOT)
     os.close(slave)
     try:
-        err = _read_until(master, b"%|", 60)    # the bar: counts, then an ETA
+        err = read_until(master, b"%|", 60)    # the bar: counts, then an ETA
         assert b"%|" in err, err
         sent = time.perf_counter()
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=60)
         stopped = time.perf_counter() - sent
-        err += _read_until(master, b"\0", 1)
+        err += read_until(master, b"\0", 1)
     finally:
         os.close(master)
     text = err.decode(errors="replace")
