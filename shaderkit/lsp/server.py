@@ -4,7 +4,7 @@ Diagnostics on open, change (debounced) and save come from the real compilers, f
 program of the workspace's programs.toml whose reachable variants read the edited file, mapped
 to the file and line where they belong and published per file.  Compiles run in one worker
 thread (it owns the GL context); the event loop keeps answering navigation requests meanwhile
-(references and hovers walk the sources in a second thread, on their own scan cache).
+(references and hovers walk the sources in a second thread, on their own scan cache: lookups.py).
 Each result carries a sequence number: an older one never replaces a newer one.
 
 From ``initialized`` on, the compile thread resolves every program's reachable variants in the
@@ -27,14 +27,8 @@ from pygls.lsp.server import LanguageServer
 from pygls.uris import from_fs_path, to_fs_path
 
 from ..compilers import CompilerSet
-from ..errors import ShaderkitError
-from ..preprocess import Preprocessor
-from ..source import SourceCache
-from ..variant_sets import ManifestSites
-from . import branches
 from . import navigation as nav
-from .graph import IncludeGraph, programs_reaching
-from .overlay import OverlayLoader
+from .lookups import Lookups
 from .workspace import DEFAULT_CAP, MANIFEST, Finding, Project, find_root, load_manifest_text
 
 log = logging.getLogger("shaderkit.lsp")
@@ -68,8 +62,7 @@ class ShaderkitLanguageServer(LanguageServer):
         self.warming: set[str] = set()                  # roots with a warm-up job queued or running
         # navigation (references, hovers) in its own thread, on its own scans of the buffers
         self.nav_pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="shaderkit-nav")
-        self.nav_loader = OverlayLoader()
-        self.nav_cache = SourceCache(self.nav_loader)
+        self.lookups = Lookups(self.uri_of)
 
     # -- documents -----------------------------------------------------------------------
     def path_of(self, uri: str) -> str | None:
@@ -308,107 +301,6 @@ class ShaderkitLanguageServer(LanguageServer):
                                 severity=SEVERITY.get(f.severity, types.DiagnosticSeverity.Error),
                                 source="shaderkit", related_information=related or None)
 
-    # -- navigation: in the nav thread, on its own scans of the buffers ----------------------
-    def _nav_sync(self, buffers: dict) -> None:
-        self.nav_loader.set_buffers(buffers)
-        self.nav_cache.resolutions.clear()
-
-    def _rel(self, path: str, roots) -> str:
-        return nav._rel(path, roots)
-
-    def references_of(self, path: str, line: int, buffers: dict, manifest, mtext: str, roots) -> list:
-        """Every ``#include`` of the file that ``line`` includes (on an ``#include`` line) or of
-        ``path`` itself (anywhere else), then the manifest lines of the programs that reach it."""
-        self._nav_sync(buffers)
-        graph = IncludeGraph(self.nav_cache, roots)
-        site = graph.site_at(path, line)
-        target = site.target if site is not None else path
-        if target is None:
-            return []
-        out = [types.Location(self.uri_of(s.path), types.Range(types.Position(s.line, s.start),
-                                                                types.Position(s.line, s.end)))
-               for s in graph.includers(target, buffers)]
-        if manifest is not None:
-            sites = ManifestSites(manifest.path, mtext)
-            lines = mtext.splitlines()
-            seen = set()
-            for name, stage, chain in programs_reaching(graph, manifest, target):
-                if name in seen:
-                    continue
-                seen.add(name)
-                # a stage file: the line naming it; an included file: the program's table
-                where = sites.key(("programs", name), stage) if not chain else sites.table(("programs", name))
-                n = max((where.line or 1) - 1, 0)
-                width = len(lines[n]) if n < len(lines) else 0
-                out.append(types.Location(self.uri_of(os.path.realpath(manifest.path)),
-                                          types.Range(types.Position(n, 0), types.Position(n, width))))
-        return out
-
-    def hover_of(self, path: str, line: int, character: int, buffers: dict, manifest, roots) -> str | None:
-        """On an ``#include`` line: who includes the file and which programs reach it; on a
-        conditional's line: the branch per variant set; on a word: the macro or axis."""
-        def rel(p):
-            return self._rel(p, roots)
-
-        self._nav_sync(buffers)
-        graph = IncludeGraph(self.nav_cache, roots)
-        site = graph.site_at(path, line)
-        if site is not None:
-            return self._include_hover(graph, site, buffers, manifest, rel)
-        parts = []
-        try:
-            scan = self.nav_cache.get(path)
-        except ShaderkitError:
-            scan = None
-        group = branches.group_at(scan, line) if scan is not None else None
-        if group is not None and manifest is not None:
-            oracle = branches.BranchOracle(Preprocessor([manifest.root], cache=self.nav_cache), manifest)
-            reach = programs_reaching(graph, manifest, path)
-            stages: dict[str, int] = {}
-            for name, _, _ in reach:
-                stages[name] = stages.get(name, 0) + 1
-            decisions = []
-            for name, stage, _ in reach:
-                program = manifest.programs[name]
-                for target in manifest.targets:
-                    d = oracle.decide(program, manifest.stage_path(program, stage), target, group)
-                    if stages[name] > 1:
-                        d.program = f"{name} ({stage})"
-                    decisions.append(d)
-            parts.append(branches.hover(group, decisions, manifest.scenes, rel))
-        text = self.nav_loader.text(path)
-        word = nav.word_at(text, line, character) if text is not None else None
-        if word is not None:
-            body = nav.hover_text(word, path, self.nav_loader.text, roots, manifest)
-            if body is not None:
-                parts.append(body)
-        return "\n\n---\n\n".join(parts) if parts else None
-
-    def _include_hover(self, graph, site, buffers: dict, manifest, rel) -> str:
-        quote = ('"', '"') if site.quoted else ("<", ">")
-        head = f"**`#include {quote[0]}{site.name}{quote[1]}`**"
-        if site.target is None:
-            return head + ": resolves to no file (the including file's folder for quoted names, then the roots)"
-        parts = [f"{head} \u2192 `{rel(site.target)}`"]
-        includers = graph.includers(site.target, buffers)
-        rows = [f"- {rel(s.path)}:{s.line + 1}" for s in includers[:12]]
-        if len(includers) > 12:
-            rows.append(f"- ... and {len(includers) - 12} more (find references lists them all)")
-        parts.append(f"Included by {len(includers)} `#include` line{'s' if len(includers) != 1 else ''}:\n"
-                     + "\n".join(rows))
-        if manifest is not None:
-            reach = programs_reaching(graph, manifest, site.target)
-            if reach:
-                rows = [f"- **{name}** ({stage}): " + " \u2192 ".join(
-                    [f"{rel(s.path)}:{s.line + 1}" for s in chain] + [rel(site.target)])
-                        for name, stage, chain in reach]
-                count = len(dict.fromkeys(n for n, _, _ in reach))
-                parts.append(f"Reached by {count} program{'s' if count != 1 else ''} (on some branch; hover an `#if` line for "
-                             "the variants that take it):\n" + "\n".join(rows))
-            else:
-                parts.append("No program of programs.toml includes it.")
-        return "\n\n".join(parts)
-
     def read_line(self, path: str, line: int) -> str | None:
         text = self.read(path)
         if text is None:
@@ -483,7 +375,7 @@ def create_server(root: str | None = None, debounce: float = 0.15, cap: int = DE
         manifest, _, roots = ls.manifest_for(path)
         pos = params.position
         body = await asyncio.get_running_loop().run_in_executor(
-            ls.nav_pool, ls.hover_of, path, pos.line, pos.character, ls.buffers(), manifest, roots)
+            ls.nav_pool, ls.lookups.hover, path, pos.line, pos.character, ls.buffers(), manifest, roots)
         if body is None:
             return None
         return types.Hover(types.MarkupContent(types.MarkupKind.Markdown, body))
@@ -495,7 +387,7 @@ def create_server(root: str | None = None, debounce: float = 0.15, cap: int = DE
             return None
         manifest, mtext, roots = ls.manifest_for(path)
         found = await asyncio.get_running_loop().run_in_executor(
-            ls.nav_pool, ls.references_of, path, params.position.line, ls.buffers(), manifest, mtext, roots)
+            ls.nav_pool, ls.lookups.references, path, params.position.line, ls.buffers(), manifest, mtext, roots)
         return found or None
 
     @server.feature(types.TEXT_DOCUMENT_DOCUMENT_LINK)
