@@ -8,7 +8,8 @@
 
 A tile folder (``--tiles``, e.g. ``cli.py tiles`` output) is served as files, byte for byte. A
 DEM (``--dem``) is cut into tiles on demand by the renderer's tile code (``open_dem_source``:
-``DemTileSource`` / ``RasterTileSource``), encoded by ``write_height_png``, and kept in a bounded
+``DemTileSource`` / ``RasterTileSource``), encoded by ``write_height_png`` with B = 255 over no data (``with_nodata_flag``: the original
+writes B = 0 and reads only R and G; the viewer turns B into its mask), and kept in a bounded
 in-memory LRU (bytes) and, with ``--tile-cache DIR``, on disk (``DIR/<fingerprint of the DEM>/
 {z}/{x}/{y}.png``, written atomically; an empty file marks a tile without data).
 
@@ -42,6 +43,7 @@ log = logging.getLogger("shaderkit.server")
 HEIGHTS, ORTHO = "heights", "ortho"
 EXTENSIONS = {HEIGHTS: "png", ORTHO: "jpeg"}
 CONTENT_TYPES = {HEIGHTS: "image/png", ORTHO: "image/jpeg"}
+TILE_ENCODING = "rg-height+b-nodata"    # part of the disk cache's name: bump when the PNG changes
 MAX_ZOOM = 30                      # as renderer.terrain.geo.MAX_ZOOM
 MAX_TILE_FILE = 4 * 1024 * 1024    # a served file over this is refused (a height tile is ~15 KiB)
 ENTRY_OVERHEAD = 256               # bytes charged per cache entry besides its body
@@ -131,9 +133,10 @@ def _read_file(path: Path) -> bytes | None:
 
 
 def _fingerprint(path: Path) -> str:
-    """Names the disk cache of one DEM file as it is now: its real path, size and mtime."""
+    """Names the disk cache of one DEM file as it is now: its real path, size and mtime, and the
+    tile encoding's version (TILE_ENCODING: a cache of tiles without the no-data flag is not reused)."""
     st = path.stat()
-    text = f"{os.path.realpath(path)}|{st.st_size}|{st.st_mtime_ns}"
+    text = f"{os.path.realpath(path)}|{st.st_size}|{st.st_mtime_ns}|{TILE_ENCODING}"
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -297,7 +300,7 @@ class TileService:
 
     def _generate(self, tile, rel: Path) -> bytes | None:
         from shaderkit.errors import ShaderkitError
-        from shaderkit.renderer.terrain.heights import write_height_png
+        from shaderkit.renderer.terrain.heights import with_nodata_flag, write_height_png
         from shaderkit.renderer.terrain.tilesource import _write_atomic
 
         cached = self.disk_cache / rel if self.disk_cache is not None else None
@@ -311,7 +314,8 @@ class TileService:
                 log.warning("tile cache %s: %s", cached, err.strerror or err)
         try:
             data = self.source.fetch(tile)
-            body = None if data.empty else write_height_png(data.height_rgb)
+            # B = 255 over no data (the original writes B = 0 and ignores it): the viewer's mask
+            body = None if data.empty else write_height_png(with_nodata_flag(data.height_rgb, data.valid))
         except ShaderkitError as err:
             raise TileSourceFailed(f"tile {tile}: {err}") from None
         except Exception as err:    # a bug or a library's own error: logged in full, answered 500
@@ -329,7 +333,9 @@ class TileService:
     def describe(self) -> dict:
         c = self.coverage
         return {"heights": "/tiles/{z}/{x}/{y}.png", "scheme": "tms", "tile_size": 65,
-                "encoding": "raw = R * 256 + G, height = raw / 8 metres, B = 0 (RGB PNG, row 0 = north)",
+                "encoding": ("raw = R * 256 + G, height = raw / 8 metres, B = 255 where the sample is no "
+                             "data (extrapolated), else 0 (RGB PNG, row 0 = north)"),
+                "nodata": "B = 255",
                 "ortho": "/ortho/{z}/{x}/{y}.jpeg" if self.has_ortho else None,
                 "minzoom": self.min_zoom, "maxzoom": self.max_zoom,
                 "bounds_mercator": None if c is None else [c.xmin, c.ymin, c.xmax, c.ymax],

@@ -3,6 +3,13 @@
 raw = round(8 * h) (1/8 m steps, 0 .. 8191.875 m), R = raw >> 8, G = raw & 255, B = 0, stored as
 an RGB PNG of 65 x 65 (64 cells plus the shared border row/column; older tiles are 64 x 64).
 Row 0 is the north edge.  Heights below 0 m or above 8191.875 m cannot be stored and clamp.
+
+No-data flag (ours): the original writes B = 0 and reads only R and G (raw = R * 256 + G; the
+tiles in ../shared/data/alpine_tiles have B = 0 everywhere).  Our writers (the pyramid builder,
+the server's DEM tiles, tile folder caches) put B = NODATA_B (255) on a sample whose height was
+extrapolated over no data (TileData.valid False) and B = 0 elsewhere, so a tile without no data
+is byte-for-byte the original's, and the original's readers decode a flagged tile unchanged.
+``valid_from_rgb`` reads the flag back (valid = B == 0; None when every sample is valid).
 """
 
 from __future__ import annotations
@@ -34,6 +41,42 @@ def raw_to_rgb(raw) -> np.ndarray:
     rgb[..., 0] = raw >> 8
     rgb[..., 1] = raw & 255
     return rgb
+
+
+NODATA_B = 255
+
+
+def with_nodata_flag(rgb, valid) -> np.ndarray:
+    """The height tile with B = NODATA_B where ``valid`` is False, 0 elsewhere (a copy); ``valid``
+    None (all real) gives B = 0: the original's bytes."""
+    rgb = np.array(rgb, dtype=np.uint8, copy=True)
+    rgb[..., 2] = 0
+    if valid is not None:
+        valid = np.asarray(valid, dtype=bool)
+        if valid.shape != rgb.shape[:2]:
+            raise UsageError(f"valid mask {valid.shape} does not match the tile {rgb.shape[:2]}")
+        rgb[..., 2][~valid] = NODATA_B
+    return rgb
+
+
+def valid_from_rgb(rgb) -> np.ndarray | None:
+    """The no-data flag of a height tile: bool (H, W), True where B == 0; None when all are valid
+    (the original's tiles, B = 0 everywhere)."""
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] < 3:
+        return None
+    valid = rgb[..., 2] == 0
+    return None if valid.all() else valid
+
+
+def split_nodata_flag(rgb) -> tuple[np.ndarray, np.ndarray | None]:
+    """A read tile -> (its heights in the original's bytes, B = 0; its valid mask or None)."""
+    valid = valid_from_rgb(rgb)
+    if valid is None:
+        return rgb, None
+    rgb = np.array(rgb, dtype=np.uint8, copy=True)
+    rgb[..., 2] = 0
+    return rgb, valid
 
 
 def encode_heights(heights_m) -> np.ndarray:

@@ -3,7 +3,9 @@ encoding of heights.py), written in parallel, resumable, with a ``metadata.json`
 
     build_pyramid(dem, out, zooms=(lo, hi), bounds=(w, s, e, n), jobs=N) -> PyramidSummary
 
-* tiles: every tile of the zoom range that meets ``bounds`` (lon/lat, default the DEM's);
+* tiles: every tile of the zoom range that meets ``bounds`` (lon/lat, default the DEM's); a
+  sample over no data (TileData.valid False) has B = 255 (heights.with_nodata_flag; the original
+  writes B = 0 and ignores B), so FolderTileSource gives the renderer the same mask;
   a tile with no sample on real data is not written (a missing file is an empty tile to every
   reader: FolderTileSource, HttpTileSource behind nginx, the original);
 * parallel: ``jobs`` worker processes (spawned; each opens the DEM once, reads only its tiles'
@@ -123,7 +125,7 @@ def _make_tiles(root: str, tiles: list[tuple[int, int, int]], source=None) -> li
     """Generate and write ``tiles``; (zoom, written bytes or -1 for no data, 0 = already there)."""
     from shaderkit.renderer.errors import NoDataTileError
 
-    from .heights import write_height_png
+    from .heights import with_nodata_flag, write_height_png
     from .tilesource import _write_atomic
 
     source = source or _SOURCE
@@ -140,7 +142,7 @@ def _make_tiles(root: str, tiles: list[tuple[int, int, int]], source=None) -> li
         except NoDataTileError:
             out.append((tile.z, -1, 0))
             continue
-        png = write_height_png(data.height_rgb)
+        png = write_height_png(with_nodata_flag(data.height_rgb, data.valid))
         _write_atomic(path, png)
         out.append((tile.z, len(png), 0))
     return out
@@ -167,7 +169,9 @@ def write_metadata(root: Path, source, bounds: Bounds, zooms: tuple[int, int], s
         "pattern": PATTERN,
         "scheme": "tms",  # y = 0 in the south
         "tile_size": TILE_SIZE,
-        "encoding": "raw = R * 256 + G, height = raw / 8 metres, B = 0 (RGB PNG, row 0 = north)",
+        "encoding": ("raw = R * 256 + G, height = raw / 8 metres, B = 255 where the sample is no data "
+                     "(extrapolated), else 0 (RGB PNG, row 0 = north)"),
+        "nodata": "B = 255",
         "bounds": [bounds.xmin, bounds.ymin, bounds.xmax, bounds.ymax],
         "bounds_mercator": [m.xmin, m.ymin, m.xmax, m.ymax],
         "minzoom": zooms[0],

@@ -15,14 +15,22 @@ import socket
 import tempfile
 import urllib.error
 import urllib.request
+from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Iterable, Protocol
+from typing import Protocol
 
 from shaderkit.renderer.errors import SourceReadError, TileServerError, UsageError
 
 from .geo import Bounds, TileId
-from .heights import read_height_png, read_ortho_image, write_height_png, write_ortho_jpeg
+from .heights import (
+    read_height_png,
+    read_ortho_image,
+    split_nodata_flag,
+    with_nodata_flag,
+    write_height_png,
+    write_ortho_jpeg,
+)
 from .tiledata import TileData
 
 # The original's servers (REFERENCE.md section 1); online only, coverage Austria.
@@ -83,7 +91,10 @@ class FolderTileSource:
     tile (or no ortho); a corrupt file is a TileFormatError.  A folder written by the pyramid
     builder (pyramid.py) has a ``metadata.json``: its bounds become ``coverage``, its max zoom
     ``max_zoom`` (unless given), and ``height_range`` is each tile's own range (read once, cached),
-    so the folder selects the same tiles as the DEM it was made from.
+    so the folder selects the same tiles as the DEM it was made from.  A tile's no-data flag
+    (B = 255, written by the pyramid builder) becomes ``TileData.valid`` (None when all B = 0,
+    as in the original's tiles) and ``height_rgb`` gets B = 0 back (the DEM source's bytes), so
+    the renderer cuts the surface there as over the DEM itself.
     """
 
     def __init__(self, root, *, heights: str | None = HEIGHT_PATTERN, ortho: str | None = ORTHO_PATTERN,
@@ -121,8 +132,8 @@ class FolderTileSource:
         tile = TileId(*tile)
         height = self._read(self.heights_pattern, tile)
         ortho = self._read(self.ortho_pattern, tile)
-        return TileData(tile, read_height_png(*height) if height else None,
-                        read_ortho_image(*ortho) if ortho else None)
+        rgb, valid = split_nodata_flag(read_height_png(*height)) if height else (None, None)
+        return TileData(tile, rgb, read_ortho_image(*ortho) if ortho else None, valid)
 
     def height_range(self, tile: TileId) -> tuple[float, float] | None:
         if self.metadata is None:
@@ -187,7 +198,7 @@ class HttpTileSource:
             if err.code == 404:
                 return None
             raise TileServerError(url, f"HTTP {err.code} {err.reason}", status=err.code) from None
-        except (TimeoutError, socket.timeout):
+        except TimeoutError:
             raise TileServerError(url, f"timed out after {self.timeout:g} s") from None
         except urllib.error.URLError as err:
             reason = err.reason
@@ -217,8 +228,8 @@ class HttpTileSource:
         tile = TileId(*tile)
         height = self._get(self.heights_url, "heights", "png", tile)
         ortho = self._get(self.ortho_url, "ortho", "jpeg", tile)
-        return TileData(tile, read_height_png(*height) if height else None,
-                        read_ortho_image(*ortho) if ortho else None)
+        rgb, valid = split_nodata_flag(read_height_png(*height)) if height else (None, None)
+        return TileData(tile, rgb, read_ortho_image(*ortho) if ortho else None, valid)
 
     def height_range(self, tile: TileId) -> tuple[float, float] | None:
         return None
@@ -281,7 +292,8 @@ def write_tile_folder(source: TileSource, tiles: Iterable[TileId], root, *, heig
         data = source.fetch(tile)
         if data.empty:
             continue
-        _write_atomic(root / format_pattern(heights, tile), write_height_png(data.height_rgb))
+        _write_atomic(root / format_pattern(heights, tile),
+                      write_height_png(with_nodata_flag(data.height_rgb, data.valid)))
         if data.ortho is not None:
             _write_atomic(root / format_pattern(ortho, tile), write_ortho_jpeg(data.ortho))
         written.append(TileId(*tile))

@@ -55,11 +55,11 @@ def _tile_in(lon: float, lat: float, z: int):
 
 
 def _png_of(source, tile) -> bytes:
-    from shaderkit.renderer.terrain.heights import write_height_png
+    from shaderkit.renderer.terrain.heights import with_nodata_flag, write_height_png
 
     data = source.fetch(tile)
     assert not data.empty
-    return write_height_png(data.height_rgb)
+    return write_height_png(with_nodata_flag(data.height_rgb, data.valid))  # B = 255 over no data
 
 
 def _url(tile, ext="png", layer="tiles") -> str:
@@ -94,6 +94,29 @@ async def test_dem_tile_is_the_renderers_tile(dem_client, reference):
         assert resp.headers["Cache-Control"] == IMMUTABLE
         assert "Origin" in resp.headers.get("Vary", "")
         assert resp.headers["X-Content-Type-Options"] == "nosniff"
+
+
+@pytest.mark.asyncio
+async def test_dem_tile_flags_no_data_in_blue(dem_client, reference):
+    """B = 255 exactly where the DEM source's ``valid`` is False (the DEM's east edge, the nodata
+    hole), 0 elsewhere; R and G the original's heights; an all-valid tile keeps B = 0."""
+    from shaderkit.renderer.terrain.heights import NODATA_B, decode_heights, read_height_png
+
+    client = await dem_client()
+    for lon, lat, z in ((13.0, 47.0, 9), (10.55, 47.6, 10)):      # the east edge; the hole
+        tile = _tile_in(lon, lat, z)
+        want = reference.fetch(tile)
+        assert want.valid is not None and want.valid.any() and not want.valid.all(), tile
+        resp = await client.get(_url(tile))
+        assert resp.status == 200
+        rgb = read_height_png(await resp.read())
+        np.testing.assert_array_equal(rgb[..., 2] == NODATA_B, ~want.valid)
+        assert set(np.unique(rgb[..., 2])) == {0, NODATA_B}
+        np.testing.assert_array_equal(decode_heights(rgb), want.heights_m())
+    inner = _tile_in(12.0, 47.0, 10)
+    assert reference.fetch(inner).valid is None
+    rgb = read_height_png(await (await client.get(_url(inner))).read())
+    assert not rgb[..., 2].any()
 
 
 @pytest.mark.asyncio

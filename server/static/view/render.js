@@ -5,7 +5,8 @@
 //   the G-buffer (RGBA8 albedo, RGBA32F position, RG16UI normal, R32UI distance code, depth)
 //   -> compose onto the canvas.
 //
-// Texture units as the desktop renderer: tile pass height_texture 0 (R16UI, NEAREST),
+// Texture units as the desktop renderer: tile pass height_texture 0 (R16UI, NEAREST; RG16UI with
+// G = 1 over no data for a tile that has any: passes_geometry.with_nodata_channel, tiles.js),
 // ortho_texture 1 (RGBA8 hypsometric tint, LINEAR); compose texin_albedo 0, texin_position 1,
 // texin_normal 2, texin_atmosphere 3 (G-buffer NEAREST, sky LINEAR).
 // WebGL2 differences: the albedo target is RGBA8 (RGB8 is not colour-renderable in ES 3.0) and
@@ -90,7 +91,7 @@ export class Renderer {
     this.gl = gl;
     this.canvas = canvas;
     this.programs = {};
-    this.tiles = new Map();        // key -> { heights, ortho }
+    this.tiles = new Map();        // key -> { heights, ortho, nodata (RG16UI heights) }
     this.ubos = {};
     for (const [name, binding] of Object.entries(BLOCKS)) {
       const buffer = gl.createBuffer();
@@ -258,12 +259,20 @@ export class Renderer {
   addTile(key, decoded) {
     const gl = this.gl, n = TILE_SIZE;
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
-    const heights = this.texture(gl.R16UI, n, n, gl.RED_INTEGER, gl.UNSIGNED_SHORT, gl.NEAREST);
-    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RED_INTEGER, gl.UNSIGNED_SHORT, decoded.raw);
+    let heights;
+    if (decoded.nodata) {    // RG16UI, G = 1 over no data: tile_geometry.glsl's cut (ES: a discard)
+      const rg = new Uint16Array(n * n * 2);
+      for (let i = 0; i < n * n; i++) { rg[2 * i] = decoded.raw[i]; rg[2 * i + 1] = decoded.nodata[i]; }
+      heights = this.texture(gl.RG16UI, n, n, gl.RG_INTEGER, gl.UNSIGNED_SHORT, gl.NEAREST);
+      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RG_INTEGER, gl.UNSIGNED_SHORT, rg);
+    } else {                 // all valid: R16UI (G reads 0 = valid)
+      heights = this.texture(gl.R16UI, n, n, gl.RED_INTEGER, gl.UNSIGNED_SHORT, gl.NEAREST);
+      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RED_INTEGER, gl.UNSIGNED_SHORT, decoded.raw);
+    }
     const ortho = this.texture(gl.RGBA8, n, n, gl.RGBA, gl.UNSIGNED_BYTE, gl.LINEAR);
     gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RGBA, gl.UNSIGNED_BYTE, decoded.albedo);
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
-    this.tiles.set(key, { heights, ortho });
+    this.tiles.set(key, { heights, ortho, nodata: !!decoded.nodata });
   }
 
   dropTile(key) {

@@ -13,6 +13,10 @@
 //
 // Height tiles: GET tiles/{z}/{x}/{y}.png (TMS y), 65 x 65 RGB, raw = R * 256 + G (1/8 m), row 0
 // north; legacy 64 x 64 tiles get their last row and column repeated (as passes_geometry.py).
+// B is our no-data flag (the original writes B = 0 and ignores it): B != 0 where the height was
+// extrapolated over no data or clamped beyond the DEM's edge (serve --dem, cli.py tiles); such a
+// tile decodes with a `nodata` mask (1 = no data) that render.js uploads as the G of an RG16UI
+// height texture (the ES tile shaders discard there); all-valid tiles have nodata = null (R16UI).
 
 import { ORIGIN_SHIFT, latitudeOfY } from "./camera.js";
 
@@ -100,13 +104,15 @@ function tint(metres, out, k) {
   out[k + 3] = 255;
 }
 
-// RGBA bytes (w x h, rows from the top) -> { raw: Uint16Array 65 x 65, albedo: Uint8Array RGBA }
+// RGBA bytes (w x h, rows from the top) -> { raw: Uint16Array 65 x 65, albedo: Uint8Array RGBA,
+// nodata: Uint8Array 65 x 65 (1 where B != 0) or null when every sample is valid, range: metres }
 export function decodeHeights(rgba, w, h) {
   if (w !== h || (w !== TILE_SIZE && w !== TILE_SIZE - 1)) {
     throw new Error(`height tile is ${w} x ${h}, expected 65 x 65 (or legacy 64 x 64)`);
   }
   const n = TILE_SIZE, raw = new Uint16Array(n * n), albedo = new Uint8Array(n * n * 4);
-  let lo = Infinity, hi = -Infinity;
+  const nodata = new Uint8Array(n * n);
+  let lo = Infinity, hi = -Infinity, flagged = 0;
   for (let row = 0; row < n; row++) {
     for (let col = 0; col < n; col++) {
       const src = (Math.min(row, h - 1) * w + Math.min(col, w - 1)) * 4;
@@ -114,7 +120,8 @@ export function decodeHeights(rgba, w, h) {
       raw[row * n + col] = value;
       tint(value / 8, albedo, (row * n + col) * 4);
       lo = Math.min(lo, value); hi = Math.max(hi, value);
+      if (rgba[src + 2] !== 0) { nodata[row * n + col] = 1; flagged++; }
     }
   }
-  return { raw, albedo, range: [lo / 8, hi / 8] };
+  return { raw, albedo, nodata: flagged ? nodata : null, range: [lo / 8, hi / 8] };
 }
