@@ -38,12 +38,12 @@ READY_MS = 180_000
 class DemServer:
     """``cli.py serve --root ROOT --dem`` on loopback (``port`` 0: ephemeral); ``url``, ``stop()``."""
 
-    def __init__(self, root: Path, dem: Path, log_path: Path, port: int = 0):
+    def __init__(self, root: Path, dem: Path, log_path: Path, port: int = 0, variants: str = "defaults"):
         self.log_path = log_path
         with open(log_path, "w") as log:     # a file, not a pipe: the server never blocks on its log
             self.proc = subprocess.Popen(
                 [sys.executable, str(PROJECT_ROOT / "cli.py"), "serve", "--root", str(root), "--port", str(port),
-                 "--variants", "defaults", "--dem", str(dem)],
+                 "--variants", variants, "--dem", str(dem)],
                 cwd=PROJECT_ROOT, stdout=log, stderr=subprocess.STDOUT, text=True)
         self.url = None
         deadline = time.monotonic() + 60

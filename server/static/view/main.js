@@ -1,11 +1,22 @@
-// main.js: the /view page: manifest -> programs (es300, default variants) -> camera from the URL
-// -> tiles (selection, GET tiles/{z}/{x}/{y}.png) -> frames; orbit and zoom with the mouse.
+// main.js: the /view page: manifest -> programs (es300, the variants the URL's config picks) ->
+// camera from the URL -> tiles (selection, GET tiles/{z}/{x}/{y}.png) -> frames; orbit and zoom
+// with the mouse, O / Shift+O cycle the overlays (as the desktop viewer; the address bar's config
+// follows).
 //
 // document.body.dataset: state = loading | ready (after the first frame with every selected tile
 // drawn) | error (with #message shown: a fatal error, or the newest revision's shader / build
 // errors while the last good programs stay drawn); revision = the manifest's; tiles = tiles drawn.
 // window.shaderkitView: { glError (gl.getError() after the last frame), frames, tiles, camera,
-//   driver, reports (POST /diagnostics answers), timings, events (SSE state), urlState }.
+//   driver, reports (POST /diagnostics answers), timings, events (SSE state), urlState,
+//   axes (the axis values of the programs installed), frameAxes (those of the last frame drawn),
+//   programs ({name: {hash, variant}} installed), setOverlay(mode) }.
+//
+// Variants: the config's overlay_mode, overlay_postshading_enabled, normal_mode,
+// height_lines_enabled and curtain_settings[0] map to axes as `render --url` maps them
+// (urlstate.js AXIS_FIELDS); each program's variant is looked up in the manifest (variants.js
+// variantFor), compiled on first use and kept by program hash, so switching back costs nothing.
+// A variant the manifest does not list falls back, axis by axis, to the default (a console note,
+// the field listed in urlState.ignored); so do the passes the page does not draw (SSAO, shadows).
 //
 // Hot reload: /events (Server-Sent Events) -> manifest.json -> only the programs whose identity
 // (the variant's `program` hash) changed are compiled; all of a revision's good programs are
@@ -16,14 +27,18 @@
 import { Camera, add, encodePoint, length, scale, sub, viewFromQuery, worldToLatLonAlt } from "./camera.js";
 import { Renderer, sharedConfig } from "./render.js";
 import { children, decodeHeights, selectTiles, tileBounds, tileKey } from "./tiles.js";
-import { VARIANT_FIELDS, decodeConfig, decodeDate, lightDirection, suncalcAngles } from "./urlstate.js";
-import { defaultVariant, stageSource } from "./variants.js";
+import { AXIS_FIELDS, PASS_FIELDS, configFromBuffer, decodeConfig, decodeDate, encodeConfig, lightDirection,
+  normalizeAxes, suncalcAngles } from "./urlstate.js";
+import { MATRIX_FORMAT, defaultVariant, stageSource, variantFor } from "./variants.js";
 
 const TARGET = "es300";
 const PROGRAMS = ["atmosphere_bg", "tile", "compose"];
 const MAX_FETCHES = 6;
 const TIMED_FRAMES = 5;          // frames timed (draw + renderer.sync(): the GPU done) after each revision
 const URL_THROTTLE_MS = 250;
+const OVERLAY_ORDER = [0, 1, 2, 3, 4, 5, 100, 101, 102, 103];   // scene/settings.py OVERLAYS (O, Shift+O)
+// the axes given up first when the manifest lacks a variant (the overlay last)
+const FALLBACK_ORDER = ["CURTAIN_MODE", "HEIGHT_LINES", "NORMAL_MODE", "OVERLAY_POSTSHADING", "OVERLAY_MODE"];
 
 const body = document.body;
 const canvas = document.getElementById("view");
@@ -44,6 +59,8 @@ const exposed = window.shaderkitView = {
   viewPoints: () => view && { campos: worldToLatLonAlt(view.position), lookat: worldToLatLonAlt(view.target) },
   readSky: () => renderer.readSky(), terrainShare: () => renderer.terrainShare(),
   meanColour: () => renderer.meanColour(),
+  axes: {}, programs: {},
+  setOverlay: (mode) => setOverlay(mode),
   // benchmarks: n more draws of the last frame's camera and tiles, each draw + sync in ms
   timeFrames: (n) => {
     if (!lastFrame) return [];
@@ -66,6 +83,12 @@ const pending = new Map();            // tile key -> tile, waiting or in flight
 let inFlight = 0, frameQueued = false, readyOnce = false;
 let revision = 0, epoch = null;
 const installed = {};                 // program name -> {hash, variant, logs, link, revision} drawn now
+const linked = new Map();             // program hash -> {program, logs}: every good program compiled
+let lastDoc = null;                   // the newest manifest read
+let wanted = {};                      // axis -> value the URL / the O key asks for
+let urlConfig = null;                 // the URL's config fields (doubles as given), or null
+let configText = null;                // the config the page wrote (after O), else the URL's stays
+let uboBase = {};                     // shared_config overrides but the variant fields (config, date)
 let shaderErrors = "", buildErrors = "";
 let timing = null;                    // {revision, samples: [ms]} while frames are timed
 
@@ -167,14 +190,19 @@ async function reportCompile(name, variant, result, rev) {
   return post({ revision: rev, program: name, variant, ...logFields(result.logs, result.link) });
 }
 
-let syncing = false, syncAgain = false;
-async function schedule() {          // one sync at a time; a revision during one runs another
+let syncing = false, syncAgain = false, syncFetch = false;
+// one sync at a time; a revision (or an overlay key) during one runs another. reuse: the variants
+// changed, not the revision: the last manifest read is used again
+async function schedule(reuse = false) {
+  syncFetch = syncFetch || reuse !== true;
   if (syncing) { syncAgain = true; return; }
   syncing = true;
   try {
     do {
       syncAgain = false;
-      if (await syncPrograms()) requestFrame();
+      const fetchIt = syncFetch;
+      syncFetch = false;
+      if (await syncPrograms(!fetchIt)) requestFrame();
     } while (syncAgain);
   } catch (err) {
     if (!PROGRAMS.every((n) => renderer.programs[n])) fail(err);
@@ -184,39 +212,112 @@ async function schedule() {          // one sync at a time; a revision during on
   }
 }
 
-async function syncPrograms() {
-  const resp = await fetch("manifest.json", { cache: "no-store" });
-  if (!resp.ok) throw new Error(`GET manifest.json answered ${resp.status}`);
-  const doc = await resp.json();
-  buildErrors = buildErrorText(doc.errors);
-  if (doc.revision === revision && doc.epoch === epoch) { showErrors(); return false; }
+// the frame's variants in doc for the wanted axis values: {values (the axes drawn, one value per
+// axis), rows: {program: variants.js row}, dropped: [axis the manifest has no variant for]}
+function resolveFrame(doc, want) {
+  const values = { ...want }, dropped = [];
+  for (;;) {
+    const norm = normalizeAxes(values), rows = {};
+    let lacking = null;
+    for (const name of PROGRAMS) {
+      const entry = doc.programs && doc.programs[name];
+      if (!entry) throw new Error(`the manifest has no program ${name}`);
+      rows[name] = variantFor(doc, entry, TARGET, norm);
+      if (!rows[name]) { lacking = name; break; }
+    }
+    if (!lacking) return { values, rows, dropped };
+    const axes = doc.programs[lacking].axes || {};
+    const axis = FALLBACK_ORDER.find((a) => a in axes && a in values && values[a] !== axes[a].default);
+    if (axis === undefined) {         // not even its default listed: the first one (defaultVariant)
+      for (const name of PROGRAMS) {
+        rows[name] = rows[name] || variantFor(doc, doc.programs[name], TARGET, norm)
+          || defaultVariant(doc, doc.programs[name], TARGET);
+        if (!rows[name]) throw new Error(`program ${name} has no ${TARGET} variant`);
+      }
+      return { values, rows, dropped };
+    }
+    values[axis] = axes[axis].default;
+    dropped.push(axis);
+  }
+}
+
+function servedPrograms(doc) {        // every program hash doc lists for the page's programs
+  const out = new Set();
+  for (const name of PROGRAMS) {
+    const entry = doc.programs && doc.programs[name];
+    if (!entry) continue;
+    if (doc.format === MATRIX_FORMAT) {
+      const at = entry.targets && entry.targets[TARGET];
+      for (const hash of (at && at.programs) || []) out.add(hash);
+    } else {
+      for (const per of Object.values(entry.variants || {})) if (per[TARGET]) out.add(per[TARGET].program);
+    }
+  }
+  return out;
+}
+
+// a program from `linked` becomes `name` (render.js install() deletes the one it replaces: the
+// cache owns them, so it is told of none; programs no manifest lists any more are deleted here)
+function use(name, program) {
+  renderer.programs[name] = null;
+  renderer.install(name, program);
+}
+
+async function syncPrograms(reuse = false) {
+  let doc = reuse ? lastDoc : null;
+  if (!doc) {
+    const resp = await fetch("manifest.json", { cache: "no-store" });
+    if (!resp.ok) throw new Error(`GET manifest.json answered ${resp.status}`);
+    doc = await resp.json();
+    buildErrors = buildErrorText(doc.errors);
+  }
+  const frameSel = resolveFrame(doc, wanted);     // either manifest format (variants.js)
+  const sameRevision = doc.revision === revision && doc.epoch === epoch;
+  if (sameRevision && PROGRAMS.every((n) => installed[n] && installed[n].hash === frameSel.rows[n].program)) {
+    noteVariants(frameSel);
+    showErrors();
+    return false;
+  }
+  lastDoc = doc;
   const newEpoch = doc.epoch !== epoch;
   const compiled = [];
   for (const name of PROGRAMS) {
-    const entry = doc.programs && doc.programs[name];
-    if (!entry) throw new Error(`the manifest has no program ${name}`);
-    const target = defaultVariant(doc, entry, TARGET);      // either manifest format (variants.js)
-    if (!target) throw new Error(`program ${name} has no ${TARGET} variant`);
+    const target = frameSel.rows[name];
     const variant = target.variant;
     if (installed[name] && installed[name].hash === target.program) continue;   // same identity: kept
+    const have = linked.get(target.program);
+    if (have) {                                   // compiled before (another overlay, an older revision)
+      compiled.push({ name, variant, hash: target.program, cached: true,
+                      result: { ok: true, program: have.program, logs: have.logs, link: "" } });
+      continue;
+    }
     const sources = {};
     for (const [stage, hash] of Object.entries(target.stages)) {
       sources[stage] = stageSource(doc, hash, await blob(hash), target.values);
     }
-    compiled.push({ name, variant, hash: target.program, result: renderer.compileProgram(sources) });
+    const result = renderer.compileProgram(sources);
+    if (result.ok) linked.set(target.program, { program: result.program, logs: result.logs });
+    compiled.push({ name, variant, hash: target.program, result });
   }
   // the swap: every good program of this revision at once (no frame runs inside this task)
   for (const c of compiled) {
     if (!c.result.ok) continue;
-    renderer.install(c.name, c.result.program);
+    use(c.name, c.result.program);
     installed[c.name] = { hash: c.hash, variant: c.variant, logs: c.result.logs, link: "", revision: doc.revision };
   }
+  const served = servedPrograms(doc), drawn = new Set(Object.values(installed).map((i) => i.hash));
+  for (const [hash, { program }] of linked) {
+    if (!served.has(hash) && !drawn.has(hash)) { renderer.gl.deleteProgram(program); linked.delete(hash); }
+  }
+  exposed.programs = Object.fromEntries(Object.entries(installed).map(([n, i]) => [n, { hash: i.hash, variant: i.variant }]));
+  noteVariants(frameSel);
+  const revisionChanged = !sameRevision;
   revision = doc.revision;
   epoch = doc.epoch;
   body.dataset.epoch = epoch;
   body.dataset.revision = String(revision);
   // driver reports: every recompiled program; after a server restart the kept ones again
-  const reports = compiled.map((c) => reportCompile(c.name, c.variant, c.result, revision));
+  const reports = compiled.map((c) => (c.cached ? Promise.resolve(null) : reportCompile(c.name, c.variant, c.result, revision)));
   if (newEpoch) {
     for (const name of PROGRAMS) {
       if (installed[name] && !compiled.some((c) => c.name === name)) {
@@ -237,7 +338,7 @@ async function syncPrograms() {
   if (errors.length && !PROGRAMS.every((n) => renderer.programs[n])) throw new Error(errors.join("\n"));
   shaderErrors = errors.join("\n\n");   // a still broken program is compiled again: its error stays
   showErrors();
-  timing = { revision, samples: [] };   // a few timed frames, then the frame report
+  if (revisionChanged) timing = { revision, samples: [] };   // a few timed frames, then the frame report
   return true;
 }
 
@@ -358,6 +459,7 @@ function frame() {
     const error = renderer.gl.getError();
     exposed.glError = error;
     exposed.frames++;
+    exposed.frameAxes = exposed.axes;           // the axis values of the programs this frame drew
     exposed.tiles = drawn;
     exposed.missing = selected.length - drawable.length - wanted.length;
     exposed.camera = { campos: encodePoint(worldToLatLonAlt(cam.position)),
@@ -419,6 +521,7 @@ function addressBar(camera) {
       scene.set(key, raw);
     }
   }
+  if (configText !== null) scene.set("config", "config=" + configText);   // after O: the overlay drawn
   if (camera) {
     scene.set("campos", "campos=" + encodePoint(worldToLatLonAlt(view.position)));
     scene.set("lookat", "lookat=" + encodePoint(worldToLatLonAlt(view.target)));
@@ -471,24 +574,23 @@ async function tileMetadata() {
   if (Array.isArray(meta.bounds_mercator) && meta.bounds_mercator.length === 4) coverage = meta.bounds_mercator;
   return meta;
 }
-// config -> the shared_config UBO (fields that pick a variant or pass the page does not draw are
-// kept at the drawn values and listed in urlState.ignored); date -> sun_light_dir at the camera
-const UINT_NAMES = ["phong_enabled", "wireframe_mode", "normal_mode", "overlay_mode", "overlay_postshading_enabled",
-  "ssao_enabled", "ssao_kernel", "ssao_range_check", "ssao_blur_kernel_size", "height_lines_enabled", "csm_enabled",
-  "overlay_shadowmaps_enabled"];
+// config -> the axes wanted (urlstate.js AXIS_FIELDS) and the shared_config UBO (the pass fields
+// the page does not draw stay 0 and are listed in urlState.ignored); date -> sun_light_dir at the
+// camera. The UBO's variant fields follow the variants drawn (noteVariants).
 async function applyUrlState() {
   const state = exposed.urlState;
-  let overrides = {};
+  const page = configFromBuffer(sharedConfig());              // the page's defaults (Phong on)
+  wanted = Object.fromEntries(Object.entries(AXIS_FIELDS).map(([axis, [, get]]) => [axis, get(page)]));
   const configText = query.get("config"), dateText = query.get("date");
+  let overrides = {};
   if (configText !== null) {
     const config = await decodeConfig(configText);
-    const drawn = new DataView(sharedConfig());
-    state.ignored = VARIANT_FIELDS.filter((name) =>
-      config[name] !== drawn.getUint32(112 + 4 * UINT_NAMES.indexOf(name), true));
-    for (const name of VARIANT_FIELDS) delete config[name];
-    overrides = config;
+    urlConfig = await decodeConfig(configText, false);
+    wanted = Object.fromEntries(Object.entries(AXIS_FIELDS).map(([axis, [, get]]) => [axis, get(config)]));
+    state.passes = PASS_FIELDS.filter((name) => config[name] !== 0);
+    overrides = { ...config };
+    for (const name of PASS_FIELDS) delete overrides[name];
     state.config = config;
-    if (state.ignored.length) console.info("view: URL config fields not drawn here (default variants):", state.ignored.join(", "));
   }
   if (dateText !== null) {
     const { utcMs, zone } = decodeDate(dateText);
@@ -498,8 +600,55 @@ async function applyUrlState() {
     overrides.sun_light_dir = [...dir, 0];
     state.sun = { utc: new Date(utcMs).toISOString(), zone, azimuth, zenith, dir, lat, lon };
   }
-  renderer.upload("shared_config", sharedConfig(overrides));
+  uboBase = overrides;
+  state.ignored = state.passes ? [...state.passes] : [];
+  renderer.upload("shared_config", sharedConfig(uboBase));
 }
+
+// the variants a sync drew: the UBO's variant fields as drawn, urlState.ignored, a console note
+// for each field newly given up
+let noted = "";
+function noteVariants(frameSel) {
+  const state = exposed.urlState;
+  exposed.axes = normalizeAxes(frameSel.values);
+  const fields = frameSel.dropped.map((axis) => AXIS_FIELDS[axis][0]);
+  state.ignored = [...(state.passes || []), ...fields];
+  const v = frameSel.values;
+  const curtain = (uboBase.curtain_settings || [1, 0, 150, 0]).slice();
+  curtain[0] = v.CURTAIN_MODE;
+  renderer.upload("shared_config", sharedConfig({ ...uboBase, overlay_mode: v.OVERLAY_MODE,
+    overlay_postshading_enabled: v.OVERLAY_POSTSHADING, normal_mode: v.NORMAL_MODE,
+    height_lines_enabled: v.HEIGHT_LINES ? 1 : 0, curtain_settings: curtain }));
+  const text = state.ignored.join(", ");
+  if (text && text !== noted) {
+    const lacking = frameSel.dropped.map((axis) => `${axis}=${wanted[axis]}`);
+    console.info("view: URL config fields not drawn here:", text,
+                 lacking.length ? `(the manifest lists no variant with ${lacking.join(", ")}: drawn at the default)` : "",
+                 (state.passes || []).length ? "(SSAO / shadow passes: not in this page)" : "");
+  }
+  noted = text;
+}
+
+// the overlay (OVERLAY_MODE) drawn from now on; the address bar's config says so
+async function setOverlay(mode) {
+  if (!OVERLAY_ORDER.includes(mode)) throw new Error(`overlay ${mode}: want one of ${OVERLAY_ORDER.join(", ")}`);
+  wanted = { ...wanted, OVERLAY_MODE: mode };
+  const config = { ...(urlConfig || configFromBuffer(sharedConfig())), overlay_mode: mode };
+  urlConfig = config;
+  configText = await encodeConfig(config);
+  exposed.urlState.overlay = mode;
+  scheduleUrl();
+  await schedule(true);
+  return exposed.axes.OVERLAY_MODE;
+}
+
+window.addEventListener("keydown", (e) => {       // O / Shift+O: the desktop viewer's overlay keys
+  if (e.ctrlKey || e.metaKey || e.altKey || e.key.toLowerCase() !== "o" || !renderer || fatal) return;
+  e.preventDefault();
+  const i = Math.max(0, OVERLAY_ORDER.indexOf(wanted.OVERLAY_MODE));
+  const next = OVERLAY_ORDER[(i + (e.shiftKey ? -1 : 1) + OVERLAY_ORDER.length) % OVERLAY_ORDER.length];
+  setOverlay(next).catch((err) => console.warn("view: overlay:", err.message || err));
+});
 
 // -- /events: revisions, build errors; a dropped stream (server restart) reconnects ------------
 let events = null, retryMs = 500;

@@ -18,8 +18,9 @@ export const PAYLOAD_SIZE = 28 * 8 + 12 * 4;   // 272
 const F32_MAX = 3.4028234663852886e38;
 export const DEFAULT_ZONE = "Europe/Vienna";
 
-// config text -> {field: number | [4 numbers]} (floats rounded to float32, as the UBO holds them)
-export async function decodeConfig(text) {
+// config text -> {field: number | [4 numbers]} (floats rounded to float32, as the UBO holds them;
+// round = false keeps the doubles, so encodeConfig writes the same payload back)
+export async function decodeConfig(text, round = true) {
   if (text.length > 1024) throw new Error(`URL config: ${text.length} characters (limit 1024)`);
   if (!/^[A-Za-z0-9_-]*={0,2}$/.test(text)) throw new Error("URL config: not URL-safe base64");
   const body = text.replace(/=+$/, "").replace(/-/g, "+").replace(/_/g, "/");
@@ -52,7 +53,7 @@ export async function decodeConfig(text) {
     const v = dv.getFloat64(pos, false);
     pos += 8;
     if (!Number.isFinite(v) || Math.abs(v) > F32_MAX) throw new Error(`URL config: ${name} = ${v} is not a finite float32`);
-    return Math.fround(v);
+    return round ? Math.fround(v) : v;
   };
   for (const name of VEC4) out[name] = [0, 1, 2, 3].map(() => double(name));
   for (const name of FLOATS) out[name] = double(name);
@@ -118,7 +119,60 @@ export function lightDirection(azimuth, zenith) {
   return v.map((x) => x / n);
 }
 
-// the shared_config fields that select a variant or a pass the page does not draw (it draws the
-// default variants, no SSAO / shadow / height-line passes): kept at the drawn values
-export const VARIANT_FIELDS = ["normal_mode", "overlay_mode", "overlay_postshading_enabled", "ssao_enabled",
-  "height_lines_enabled", "csm_enabled", "overlay_shadowmaps_enabled"];
+// -- config <-> the variants the page draws -----------------------------------------------------
+// The config fields that pick a variant, as `render --url` maps them (render_url.py
+// settings_from_config -> RenderSettings.axis_values): axis -> [field, config -> axis value].
+export const AXIS_FIELDS = {
+  OVERLAY_MODE: ["overlay_mode", (c) => c.overlay_mode],
+  OVERLAY_POSTSHADING: ["overlay_postshading_enabled", (c) => (c.overlay_postshading_enabled ? 1 : 0)],
+  NORMAL_MODE: ["normal_mode", (c) => c.normal_mode],
+  HEIGHT_LINES: ["height_lines_enabled", (c) => (c.height_lines_enabled ? 1 : 0)],
+  CURTAIN_MODE: ["curtain_settings", (c) => Math.trunc(c.curtain_settings[0])],
+};
+// the fields of passes the page does not draw (SSAO, cascaded shadow maps and their thumbnails):
+// kept at 0 in the UBO, listed in urlState.ignored when the URL sets them
+export const PASS_FIELDS = ["ssao_enabled", "csm_enabled", "overlay_shadowmaps_enabled"];
+// every field that picks a variant or a pass
+export const VARIANT_FIELDS = [...Object.values(AXIS_FIELDS).map(([field]) => field), ...PASS_FIELDS];
+// shaders/programs.toml's `when` constraints on the axes above (the served manifest does not carry
+// them; tests/server/test_view_variants.py checks this copy): an axis whose constraint fails keeps
+// its default, as SceneModel.normalize does for the desktop renderer
+export const CONSTRAINTS = {"OVERLAY_POSTSHADING": {"default": 0, "when": {"OVERLAY_MODE": [100, 101, 102, 103]}}};
+
+export function normalizeAxes(values) {
+  const out = { ...values };
+  for (const [axis, { default: fallback, when }] of Object.entries(CONSTRAINTS)) {
+    if (!(axis in out) || out[axis] === fallback) continue;
+    if (!Object.entries(when).every(([other, allowed]) => allowed.includes(other in out ? out[other] : NaN))) {
+      out[axis] = fallback;
+    }
+  }
+  return out;
+}
+
+// the shared_config UBO (render.js sharedConfig's 160 bytes) -> the config fields
+export function configFromBuffer(buf) {
+  const f = new Float32Array(buf), u = new Uint32Array(buf), out = {};
+  VEC4.forEach((name, i) => { out[name] = Array.from(f.subarray(i * 4, i * 4 + 4)); });
+  FLOATS.forEach((name, i) => { out[name] = f[24 + i]; });
+  UINTS.forEach((name, i) => { out[name] = u[28 + i]; });
+  return out;
+}
+
+// the config fields -> config text (decodeConfig's inverse; urlstate.py encode_config's format:
+// qCompress = 4-byte big-endian length + a zlib stream, base64url without '=')
+export async function encodeConfig(config) {
+  const dv = new DataView(new ArrayBuffer(PAYLOAD_SIZE));
+  let pos = 0;
+  for (const name of VEC4) for (let k = 0; k < 4; k++) { dv.setFloat64(pos, config[name][k], false); pos += 8; }
+  for (const name of FLOATS) { dv.setFloat64(pos, config[name] || 0, false); pos += 8; }
+  for (const name of UINTS) { dv.setUint32(pos, config[name] >>> 0, false); pos += 4; }
+  const stream = new Blob([dv.buffer]).stream().pipeThrough(new CompressionStream("deflate"));
+  const zlib = new Uint8Array(await new Response(stream).arrayBuffer());
+  const raw = new Uint8Array(4 + zlib.length);
+  new DataView(raw.buffer).setUint32(0, PAYLOAD_SIZE, false);
+  raw.set(zlib, 4);
+  let bin = "";
+  for (const b of raw) bin += String.fromCharCode(b);
+  return btoa(bin).replace(/\+/g, "-").replace(/\//g, "_").replace(/=+$/, "");
+}

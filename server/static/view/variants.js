@@ -88,3 +88,12 @@ export function stageSource(doc, hash, text, values) {
   for (const [axis, line] of Object.entries(doc.residuals[hash].defines)) lines[line - 1] = `#define ${axis} ${values[axis]}`;
   return lines.join("\n");
 }
+
+// the variant of a program for a frame's axis values (one value per axis for all programs: the
+// program's own axes are taken, one missing from `values` at its default), or null where the
+// manifest does not list it (a matrix's table holds only the variants its sets and toggles reach)
+export function variantFor(doc, entry, target, values) {
+  const own = defaults(entry);
+  for (const axis of Object.keys(own)) if (axis in values) own[axis] = values[axis];
+  return row(doc, entry, target, nameOf(own), doc.format === MATRIX_FORMAT ? own : null);
+}
