@@ -12,7 +12,10 @@ Measured (320 x 180, Chromium 156 ANGLE/SwiftShader vs Mesa 22.3.6 llvmpipe; ide
 3 runs):
 grossglockner RMSE 2.55 over all pixels, 2.79 over terrain, 0.10 over sky; karwendel 1.75,
 2.08, 0.38; the terrain silhouettes disagree on 0.00 % / 0.09 % of the pixels; the tile
-counts are equal (19 / 18).  What differs: the albedo (the page tints the 65 x 65 heights and
+counts are equal (19 / 18).  Since the renderer cuts the surface over no data and draws a lit
+ground below the horizon beyond the data, and the page reads the tiles' no-data flag (one run
+each): grossglockner 2.55 / 2.79 / 0.28, silhouette 0.18 %; karwendel 1.75 / 2.07 / 0.40,
+0.12 % (not traced further; within the bounds).  What differs: the albedo (the page tints the 65 x 65 heights and
 filters the colours LINEAR, the renderer tints a 256 x 256 bilinear upsample of them, so they
 part along the tint's altitude stops, up to ~20 steps in a band), and sub-pixel terrain at the
 horizon (rasteriser and float rounding, ~0.1 % of the pixels off by 16..108 steps).  Scale of
