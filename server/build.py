@@ -61,7 +61,7 @@ class SnapshotBuilder:
         self.last: Snapshot | None = None     # the snapshot the memos are valid for
         self.keys: dict[str, list] = {}       # program -> its selected keys, for keys_source
         self.keys_source: bytes | None = None
-        self.matrix: Matrix | None = None     # variants "all": residuals and key tables
+        self.matrix: Matrix | None = None     # format "matrix": the residuals and key tables
         self.matrix_source: bytes | None = None   # the programs.toml the matrix was made for
 
     def build(self, snap: Snapshot) -> BuildResult:
