@@ -164,6 +164,10 @@ async def _tile(request: web.Request, layer: str) -> web.StreamResponse:
     try:
         tile = await request.app[keys.tiles].get(layer, request.match_info["path"])
     except TileNotFound as err:
+        if layer == ORTHO and request.query.get("absent") == "204" and _is_grid_tile(request):
+            # no photo for a tile of the grid: 204 on request (/view), so a browser logs no
+            # "failed to load resource" error for every tile without a photo
+            return web.Response(status=204, headers={"Cache-Control": "no-cache"})
         raise fail(404, str(err)) from None
     except TilesBusy as err:
         raise fail(503, str(err), **{"Retry-After": "1"}) from None
@@ -175,6 +179,15 @@ async def _tile(request: web.Request, layer: str) -> web.StreamResponse:
     if etag_matches(request, tile.etag):
         return not_modified(tile.etag, **headers)
     return web.Response(body=tile.body, content_type=tile.content_type, headers=headers)
+
+
+def _is_grid_tile(request: web.Request) -> bool:
+    tiles = request.app[keys.tiles]
+    try:
+        tiles.parse(ORTHO, request.match_info["path"])
+    except TileNotFound:
+        return False
+    return tiles.has_ortho
 
 
 # -- waiting for revisions ----------------------------------------------------------------------

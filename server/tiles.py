@@ -3,7 +3,8 @@
 ::
 
     GET /tiles/{z}/{x}/{y}.png  -> a 65 x 65 height PNG in the original's encoding (TMS y)
-    GET /ortho/{z}/{x}/{y}.jpeg -> an ortho photo, the folder's file unchanged
+    GET /ortho/{z}/{x}/{y}.jpeg -> an ortho photo, the folder's file unchanged (none: 404, or with
+                                   ?absent=204 a 204 No Content for a tile of the grid: /view)
     GET /tiles/metadata.json    -> what is served (zoom range, Mercator bounds, patterns)
 
 A tile folder (``--tiles``, e.g. ``cli.py tiles`` output) is served as files, byte for byte. A
@@ -337,6 +338,8 @@ class TileService:
                              "data (extrapolated), else 0 (RGB PNG, row 0 = north)"),
                 "nodata": "B = 255",
                 "ortho": "/ortho/{z}/{x}/{y}.jpeg" if self.has_ortho else None,
+                "ortho_absent": ("404; with ?absent=204, 204 No Content for a tile of the grid without a photo"
+                                 if self.has_ortho else None),
                 "minzoom": self.min_zoom, "maxzoom": self.max_zoom,
                 "bounds_mercator": None if c is None else [c.xmin, c.ymin, c.xmax, c.ymax],
                 "source": self.name, "generated": self.heights_root is None,

@@ -443,6 +443,15 @@ async def test_alpine_tiles_and_photos_as_files(aiohttp_client, project, tmp_pat
             assert resp.status == 200 and resp.content_type == "image/jpeg"
             assert await resp.read() == (alpine_tiles / "quad" / f"{z}_{x}_{y}.jpg").read_bytes()
         assert (await client.get("/ortho/7/70/83.jpeg")).status == 404
+        # ?absent=204 (what /view asks): no photo is 204 No Content, a photo is still 200; a tile
+        # outside the grid or a malformed path stays 404
+        none = await client.get("/ortho/7/70/83.jpeg?absent=204")
+        assert none.status == 204 and await none.read() == b""
+        assert (await client.get("/ortho/7/68/83.jpeg?absent=204")).status == 200
+        assert (await client.get("/ortho/7/128/0.jpeg?absent=204")).status == 404
+        assert (await client.get("/ortho/7/x/0.jpeg?absent=204")).status == 404
+        meta = await (await client.get("/tiles/metadata.json")).json()
+        assert meta["ortho"] == "/ortho/{z}/{x}/{y}.jpeg" and "absent=204" in meta["ortho_absent"]
         if "tiles" in config:
             for name, y in (("test-tile-65.png", 83), ("test-tile-64.png", 82)):
                 resp = await client.get(f"/tiles/7/68/{y}.png")

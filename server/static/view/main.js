@@ -1,15 +1,24 @@
 // main.js: the /view page: manifest -> programs (es300, the variants the URL's config picks) ->
-// camera from the URL -> tiles (selection, GET tiles/{z}/{x}/{y}.png) -> frames; orbit and zoom
+// camera from the URL -> tiles (selection, GET tiles/{z}/{x}/{y}.png, and where metadata.json
+// names an `ortho` pattern, the tile's photo GET ortho/{z}/{x}/{y}.jpeg as its albedo) -> frames; orbit and zoom
 // with the mouse, O / Shift+O cycle the overlays (as the desktop viewer; the address bar's config
 // follows).
 //
 // document.body.dataset: state = loading | ready (after the first frame with every selected tile
-// drawn) | error (with #message shown: a fatal error, or the newest revision's shader / build
+// drawn, and every loaded tile's ortho photo asked for: drawn, or 404 = none) | error (with #message shown: a fatal error, or the newest revision's shader / build
 // errors while the last good programs stay drawn); revision = the manifest's; tiles = tiles drawn.
 // window.shaderkitView: { glError (gl.getError() after the last frame), frames, tiles, camera,
 //   driver, reports (POST /diagnostics answers), timings, events (SSE state), urlState,
 //   axes (the axis values of the programs installed), frameAxes (those of the last frame drawn),
-//   programs ({name: {hash, variant}} installed), setOverlay(mode) }.
+//   programs ({name: {hash, variant}} installed), setOverlay(mode),
+//   ortho ({pattern (null: the server serves none), loaded, missing (404), failed}),
+//   albedoKinds() ({tint, ortho}: the loaded tiles' albedo) }.
+//
+// Ortho photos: the albedo of a tile is its photo where the server has one (renderer/terrain/
+// albedo.py), else the hypsometric tint of its heights (tiles.js). Once a height tile is loaded,
+// its photo is asked for with the same TMS ids, with ?absent=204 where metadata.json's ortho_absent
+// offers it (a 404 / 204: no photo, the tint stays; another
+// failure: a console warning, the tint stays); height fetches go first, both share MAX_FETCHES.
 //
 // Variants: the config's overlay_mode, overlay_postshading_enabled, normal_mode,
 // height_lines_enabled and curtain_settings[0] map to axes as `render --url` maps them
@@ -59,6 +68,8 @@ const exposed = window.shaderkitView = {
   viewPoints: () => view && { campos: worldToLatLonAlt(view.position), lookat: worldToLatLonAlt(view.target) },
   readSky: () => renderer.readSky(), terrainShare: () => renderer.terrainShare(),
   meanColour: () => renderer.meanColour(),
+  ortho: { pattern: null, loaded: 0, missing: 0, failed: 0 },
+  albedoKinds: () => renderer.albedoKinds(),
   axes: {}, programs: {},
   setOverlay: (mode) => setOverlay(mode),
   // benchmarks: n more draws of the last frame's camera and tiles, each draw + sync in ms
@@ -80,6 +91,9 @@ const texts = new Map();              // blob hash -> text
 const loaded = new Set();             // tile keys with textures
 const missing = new Set();            // tile keys answered 404 / 204
 const pending = new Map();            // tile key -> tile, waiting or in flight
+const orthoPending = new Map();       // tile key -> tile whose photo is waiting or in flight
+let orthoPattern = null;              // metadata.json's ortho pattern, relative ("ortho/{z}/{x}/{y}.jpeg"), or null
+let orthoAbsent = false;              // the server answers ?absent=204 (metadata.json ortho_absent)
 let inFlight = 0, frameQueued = false, readyOnce = false;
 let revision = 0, epoch = null;
 const installed = {};                 // program name -> {hash, variant, logs, link, revision} drawn now
@@ -386,6 +400,7 @@ async function fetchTile(tile) {
     bitmap.close();
     renderer.addTile(key, decoded);
     loaded.add(key);
+    if (orthoPattern) orthoPending.set(key, { z: tile.z, x: tile.x, y: tile.y });
   } catch (err) {
     fail(err instanceof Error && err.message.startsWith("GET") ? err : new Error(`tile ${key}: ${err.message || err}`));
   } finally {
@@ -396,13 +411,49 @@ async function fetchTile(tile) {
   }
 }
 
-function pump() {
-  for (const [key, tile] of pending) {
-    if (inFlight >= MAX_FETCHES) break;
-    if (tile.started) continue;
-    tile.started = true;
-    inFlight++;
-    fetchTile(tile);
+// the tile's ortho photo (same TMS ids): decoded and uploaded as its albedo; 404 = none
+async function fetchOrtho(tile) {
+  // ?absent=204: no photo is a 204, not a 404 the browser would log as a failed resource load
+  const key = tileKey(tile), url = orthoPattern.replace("{z}", tile.z).replace("{x}", tile.x).replace("{y}", tile.y)
+    + (orthoAbsent ? "?absent=204" : "");
+  let retry = false;
+  try {
+    const resp = await fetch(url);
+    if (resp.status === 404 || resp.status === 204) {
+      exposed.ortho.missing++;
+      return;
+    }
+    if (resp.status === 503 && (tile.retries || 0) < 20) {    // the server's tile queue is full
+      tile.retries = (tile.retries || 0) + 1;
+      retry = true;
+      setTimeout(() => { tile.started = false; pump(); }, 500 * tile.retries);
+      return;
+    }
+    if (!resp.ok) throw new Error(`GET ${url} answered ${resp.status}`);
+    const bitmap = await createImageBitmap(await resp.blob(),
+                                           { colorSpaceConversion: "none", premultiplyAlpha: "none" });
+    if (renderer.setOrtho(key, bitmap)) exposed.ortho.loaded++;
+    bitmap.close();
+  } catch (err) {           // the heights are still drawn: the tint stays, the page goes on
+    exposed.ortho.failed++;
+    console.warn(`view: ortho photo ${key}: ${err.message || err} (the hypsometric tint stays)`);
+  } finally {
+    if (!retry) orthoPending.delete(key);
+    inFlight--;
+    pump();
+    requestFrame();
+  }
+}
+
+function pump() {           // height tiles first, then photos; at most MAX_FETCHES in flight
+  for (const [queue, start] of [[pending, fetchTile], [orthoPending, fetchOrtho]]) {
+    for (const [, tile] of queue) {
+      if (inFlight >= MAX_FETCHES) return;
+      if (tile.started) continue;
+      tile.started = true;
+      inFlight++;
+      start(tile);
+    }
   }
 }
 
@@ -468,7 +519,7 @@ function frame() {
     if (error !== renderer.gl.NO_ERROR) throw new Error(`WebGL error 0x${error.toString(16)} after the frame`);
     // ready: nothing left to fetch, so every selected tile that exists was drawn (and the next
     // selection, with what this one loaded, refines nothing further)
-    if (wanted.length === 0 && pending.size === 0 && !fatal) {
+    if (wanted.length === 0 && pending.size === 0 && orthoPending.size === 0 && !fatal) {
       const again = selectTiles(cam, { quality, maxZoom, maxTiles: 512, canRefine }).filter((t) => !outside(t));
       if (again.length === selected.length && again.every((t, i) => tileKey(t) === selected[i].key)) {
         readyOnce = true;
@@ -572,6 +623,12 @@ async function tileMetadata() {
   const meta = await resp.json();
   if (Number.isInteger(meta.maxzoom)) maxZoom = Math.min(maxZoom, meta.maxzoom);
   if (Array.isArray(meta.bounds_mercator) && meta.bounds_mercator.length === 4) coverage = meta.bounds_mercator;
+  // "/ortho/{z}/{x}/{y}.jpeg" -> relative to the page (as tiles/...), so a path prefix still works
+  if (typeof meta.ortho === "string" && ["{z}", "{x}", "{y}"].every((k) => meta.ortho.includes(k))) {
+    orthoPattern = meta.ortho.replace(/^\/+/, "");
+    orthoAbsent = typeof meta.ortho_absent === "string" && meta.ortho_absent.includes("absent=204");
+  }
+  exposed.ortho.pattern = orthoPattern;
   return meta;
 }
 // config -> the axes wanted (urlstate.js AXIS_FIELDS) and the shared_config UBO (the pass fields

@@ -7,7 +7,9 @@
 //
 // Texture units as the desktop renderer: tile pass height_texture 0 (R16UI, NEAREST; RG16UI with
 // G = 1 over no data for a tile that has any: passes_geometry.with_nodata_channel, tiles.js),
-// ortho_texture 1 (RGBA8 hypsometric tint, LINEAR); compose texin_albedo 0, texin_position 1,
+// ortho_texture 1 (RGBA8: the tile's ortho photo where the server has one, setOrtho: mipmapped,
+// LINEAR_MIPMAP_LINEAR / LINEAR as passes_geometry.TileTextures; else the 65 x 65 hypsometric
+// tint of its heights, LINEAR, tiles.js), v = 0 the north edge; compose texin_albedo 0, texin_position 1,
 // texin_normal 2, texin_atmosphere 3 (G-buffer NEAREST, sky LINEAR).
 // WebGL2 differences: the albedo target is RGBA8 (RGB8 is not colour-renderable in ES 3.0) and
 // the RGBA32F target needs EXT_color_buffer_float (without it: an error, see server/README.md).
@@ -91,7 +93,7 @@ export class Renderer {
     this.gl = gl;
     this.canvas = canvas;
     this.programs = {};
-    this.tiles = new Map();        // key -> { heights, ortho, nodata (RG16UI heights) }
+    this.tiles = new Map();        // key -> { heights, ortho, nodata (RG16UI heights), albedo: tint | ortho }
     this.ubos = {};
     for (const [name, binding] of Object.entries(BLOCKS)) {
       const buffer = gl.createBuffer();
@@ -272,7 +274,40 @@ export class Renderer {
     const ortho = this.texture(gl.RGBA8, n, n, gl.RGBA, gl.UNSIGNED_BYTE, gl.LINEAR);
     gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RGBA, gl.UNSIGNED_BYTE, decoded.albedo);
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
-    this.tiles.set(key, { heights, ortho, nodata: !!decoded.nodata });
+    this.tiles.set(key, { heights, ortho, nodata: !!decoded.nodata, albedo: "tint" });
+  }
+
+  // an ImageBitmap of the tile's ortho photo (row 0 = north, as the tint) becomes its albedo:
+  // RGBA8 with a full mip chain (the desktop's build_mipmaps, LINEAR_MIPMAP_LINEAR / LINEAR,
+  // clamped); the tint texture it replaces is deleted. False when the tile is not loaded (any more).
+  setOrtho(key, bitmap) {
+    const gl = this.gl, item = this.tiles.get(key);
+    if (!item) return false;
+    const w = bitmap.width, h = bitmap.height;
+    const levels = Math.floor(Math.log2(Math.max(w, h))) + 1;
+    const tex = gl.createTexture();
+    gl.bindTexture(gl.TEXTURE_2D, tex);
+    gl.texStorage2D(gl.TEXTURE_2D, levels, gl.RGBA8, w, h);
+    gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);   // the JPEG's bytes, as PIL reads them
+    gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
+    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
+    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, bitmap);
+    gl.generateMipmap(gl.TEXTURE_2D);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.LINEAR_MIPMAP_LINEAR);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.LINEAR);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
+    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
+    gl.bindTexture(gl.TEXTURE_2D, null);
+    gl.deleteTexture(item.ortho);
+    item.ortho = tex;
+    item.albedo = "ortho";
+    return true;
+  }
+
+  albedoKinds() {                  // {tint: n, ortho: n} over the loaded tiles
+    const out = { tint: 0, ortho: 0 };
+    for (const item of this.tiles.values()) out[item.albedo]++;
+    return out;
   }
 
   dropTile(key) {
