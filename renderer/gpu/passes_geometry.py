@@ -140,6 +140,13 @@ class TileTextures:
             o.release()
         return item
 
+    def drop(self, tile: TileId) -> None:
+        """Forget one tile's textures (a stand-in uploaded without its apron), if cached."""
+        item = self._items.pop(TileId(*tile), None)
+        if item is not None:
+            item[0].release()
+            item[1].release()
+
     def release(self) -> None:
         for h, o, _ in self._items.values():
             h.release()

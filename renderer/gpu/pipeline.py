@@ -226,6 +226,7 @@ class Pipeline(TileChoice):
         uploads = self.textures.uploads
         with self._stage("upload"):
             if not stream:
+                self.full_textures(tiles)   # a streamed stand-in's apron-less texture is not kept
                 known = self.textures.prefetch_neighbours(tiles, self.fetch_workers)
             kinds = frozenset(self.textures.get(data, known)[2] for data in tiles)
             if self.loader is not None and not stream:  # what the waiting frame fetched: loaded

@@ -1,5 +1,6 @@
 """Which tiles a frame draws: the selection fetched (blocking), streamed from a TileLoader with
-loaded ancestors standing in, and the fall-back to the nearest stored ancestor for tile folders
+loaded ancestors standing in (coarse first: a tile that would be a hole has its ancestor
+``STAND_IN_LEVELS`` up loaded ahead of the details, without the apron), and the fall-back to the nearest stored ancestor for tile folders
 and servers that lack zooms.  A mixin of ``Pipeline`` (it reads ``source``, ``loader`` and
 ``fetch_workers``)."""
 
@@ -14,6 +15,8 @@ from shaderkit.renderer.scene.selection import select_tiles
 from shaderkit.renderer.scene.settings import RenderSettings
 from shaderkit.renderer.terrain.geo import tile_bounds
 from shaderkit.renderer.terrain.tilesource import fetch_all
+
+STAND_IN_LEVELS = 2   # streaming: a hole's ancestor this many zooms up is loaded first (0: off)
 
 
 class TileChoice:
@@ -44,22 +47,37 @@ class TileChoice:
         loader.raise_error()
         selection, ids = self._selected(camera, settings)
         ids = [TileId(*t) for t in ids]
-        loader.request(ids)
+        # coarse first (as the original's quadtree): a wanted tile with no loaded ancestor would
+        # be a hole, so its ancestor STAND_IN_LEVELS up is asked for ahead of every selected tile
+        # (one fetch covers up to 4 ** STAND_IN_LEVELS of them, loaded without the apron: no
+        # neighbour fetched); the details follow
+        loader.request(ids, coarse=self._coarse_first(ids))
         complete_coverage = getattr(self.source, "coverage", None) is not None
         drawn, known, seen = [], {}, set()
         missing = 0
+        coarse_textures = self._coarse_textures()
 
         def use(tile, entry):
             if tile not in seen:
                 seen.add(tile)
+                coarse = len(entry) > 2 and entry[2]
+                if coarse:
+                    coarse_textures.add(tile)
+                elif tile in coarse_textures:   # its stand-in texture goes: uploaded again with the apron
+                    coarse_textures.discard(tile)
+                    self.textures.drop(tile)
                 drawn.append(entry[0])
-                known.update(entry[1])
+                if coarse:   # its neighbours None (extrapolated) only where no loaded tile has them
+                    for key, value in entry[1].items():
+                        known.setdefault(key, value)
+                else:
+                    known.update(entry[1])
 
         def stand_in(tile):  # the nearest loaded, non-empty ancestor (the first unknown one asked for)
             asked = False
             while tile.z > 0:
                 tile = tile.parent()
-                entry = loader.get(tile)
+                entry = loader.stand_in(tile)
                 if entry is None and not asked and not complete_coverage:
                     loader.add(tile)
                     asked = True
@@ -81,8 +99,12 @@ class TileChoice:
             else:  # an empty tile of a folder or server: the nearest ancestor with data (_fall_back)
                 found = stand_in(tile)
                 empties[tile] = entry[0]
-                if any(loader.get(a) is None for a in _ancestors(tile, found and found[0])):
+                # an empty stand-in counts as loaded (no apron in it)
+                if any(loader.stand_in(a) is None for a in _ancestors(tile, found and found[0])):
                     missing += 1   # an ancestor between is not loaded yet
+                elif found is not None and found[1][2]:   # the ancestor drawn in the end: with its apron
+                    loader.add(found[0])
+                    missing += 1
             if found is not None:
                 use(*found)
         if empties and not missing:  # complete: the blocking frame's fall-back, from memory
@@ -91,17 +113,55 @@ class TileChoice:
                 a = tile
                 while a.z > 0:
                     a = a.parent()
-                    entry = loader.get(a)
+                    entry = loader.stand_in(a)
                     if entry is None:
                         break
                     fetched[a] = entry[0]
             order, _ = self._fall_back(ids, fetched, camera)
             drawn, known = [], {}
-            for tile in order:
-                entry = loader.get(tile)
+            for tile in order:   # each loaded with its apron (the stand-ins drawn were asked again)
+                entry = loader.get(tile) or loader.stand_in(tile)
+                if tile in coarse_textures:
+                    coarse_textures.discard(tile)
+                    self.textures.drop(tile)
                 drawn.append(entry[0])
                 known.update(entry[1])
         return selection, drawn, known, missing
+
+    def _coarse_textures(self) -> set:
+        """Tiles whose cached textures are a stand-in's (uploaded without the apron)."""
+        return self.__dict__.setdefault("_coarse_texture_tiles", set())
+
+    def full_textures(self, tiles) -> None:
+        """Tiles about to be drawn as themselves (a blocking frame): a stand-in's texture goes."""
+        coarse = self._coarse_textures()
+        for data in tiles:
+            if data.tile in coarse:
+                coarse.discard(data.tile)
+                self.textures.drop(data.tile)
+
+    def _coarse_first(self, ids) -> list:
+        """For each wanted tile not loaded and with no loaded ancestor (a hole on screen now): its
+        ancestor ``STAND_IN_LEVELS`` up (or the root), unloaded, deduplicated, in ``ids``' order."""
+        loader = self.loader
+        out = {}
+        if STAND_IN_LEVELS <= 0:   # off: holes wait for their own tiles (before issue 16's leftovers)
+            return []
+        for tile in ids:
+            if tile.z == 0 or loader.get(tile) is not None:
+                continue
+            ancestor, covered, level = tile, False, None
+            while ancestor.z > 0:
+                ancestor = ancestor.parent()
+                entry = loader.stand_in(ancestor)
+                if entry is not None and not entry[0].empty:
+                    covered = True
+                    break
+                if level is None and (tile.z - ancestor.z >= STAND_IN_LEVELS or ancestor.z == 0):
+                    level = ancestor
+            if not covered and level is not None and loader.stand_in(level) is None:
+                out.setdefault(level, None)
+        return list(out)
 
     def _fall_back(self, ids, fetched, camera):
         """Tile folders and servers may lack zooms: draw the nearest ancestor that exists instead

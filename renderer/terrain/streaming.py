@@ -8,6 +8,8 @@ is *ready* once all of that is in: ``get(tile)`` then gives ``(data, known)`` wi
 the dict ``TileTextures.get`` takes, so the upload never asks the source for anything.  A frame
 never waits: ``get`` of a tile that is not ready is None.  ``arrivals`` counts ready tiles and
 ``on_arrival`` (any thread) is called after each, e.g. to wake a viewer that sleeps.  A fetch
+``request(tiles, coarse=...)``: stand-ins wanted ahead of the tiles, loaded with no neighbour
+(one fetch each, the apron extrapolated; ``stand_in`` gives them, ``get`` does not).  A fetch
 that raises is kept and raised to the next caller of ``raise_error`` (the tile is asked for
 again by the next ``request``).  No GL here: the pipeline uploads (renderer/gpu/pipeline.py).
 """
@@ -39,6 +41,8 @@ class TileLoader:
         self._queued: set[TileId] = set()
         self._flight: set[TileId] = set()
         self._ready: OrderedDict[TileId, tuple] = OrderedDict()   # tile -> (data, known)
+        self._coarse: OrderedDict[TileId, tuple] = OrderedDict()  # stand-ins loaded without the apron
+        self._coarse_queued: set[TileId] = set()
         self._heights: OrderedDict[TileId, TileData | None] = OrderedDict()   # neighbours, heights only
         self._error: BaseException | None = None
         self._closed = False
@@ -48,13 +52,20 @@ class TileLoader:
             thread.start()
 
     # -- the frame's side -----------------------------------------------------------------------
-    def request(self, tiles: Iterable[TileId]) -> int:
-        """Wanted now, in this order (replaces the queue); returns how many are not ready yet."""
+    def request(self, tiles: Iterable[TileId], coarse: Iterable[TileId] = ()) -> int:
+        """Wanted now, in this order (replaces the queue); returns how many are not ready yet.
+        ``coarse``: stand-ins wanted ahead of them, loaded without the neighbours' apron (one
+        fetch each; ``stand_in`` gives them, ``get`` does not: asked for as a tile, one loads again
+        with its apron)."""
         tiles = list(dict.fromkeys(TileId(*t) for t in tiles))
+        wanted = set(tiles)
         with self._lock:
             want = [t for t in tiles if t not in self._ready]
-            self._queue = deque(t for t in want if t not in self._flight)
+            first = [t for t in dict.fromkeys(TileId(*t) for t in coarse)
+                     if t not in wanted and t not in self._ready and t not in self._coarse]
+            self._queue = deque(t for t in first + want if t not in self._flight)
             self._queued = set(self._queue)
+            self._coarse_queued = set(first)
             for t in tiles:
                 if t in self._ready:
                     self._ready.move_to_end(t)
@@ -74,6 +85,20 @@ class TileLoader:
         """``(data, known)`` of a ready tile, else None (never waits)."""
         with self._lock:
             return self._ready.get(TileId(*tile))
+
+    def stand_in(self, tile: TileId):
+        """``(data, known, coarse)`` of a tile ready to stand in for its descendants: a ready one
+        (``coarse`` False), else one loaded without its apron (True); None if neither."""
+        tile = TileId(*tile)
+        with self._lock:
+            hit = self._ready.get(tile)
+            if hit is not None:
+                return (*hit, False)
+            hit = self._coarse.get(tile)
+            if hit is not None:
+                self._coarse.move_to_end(tile)
+                return (*hit, True)
+            return None
 
     def ready(self, tile: TileId) -> bool:
         with self._lock:
@@ -107,12 +132,20 @@ class TileLoader:
             self._closed = True
             self._queue.clear()
             self._queued.clear()
+            self._coarse_queued.clear()
             self._lock.notify_all()
         for thread in self._threads:
             thread.join(10)
 
     # -- the workers ------------------------------------------------------------------------------
-    def _store(self, tile, data, known) -> None:
+    def _store(self, tile, data, known, coarse: bool = False) -> None:
+        if coarse:
+            self._coarse[tile] = (data, known)
+            self._coarse.move_to_end(tile)
+            while len(self._coarse) > self.capacity:
+                self._coarse.popitem(last=False)
+            return
+        self._coarse.pop(tile, None)
         self._ready[tile] = (data, known)
         self._ready.move_to_end(tile)
         while len(self._ready) > self.capacity:
@@ -141,11 +174,13 @@ class TileLoader:
                 self._heights.popitem(last=False)
         return data
 
-    def _load(self, tile: TileId) -> tuple:
+    def _load(self, tile: TileId, coarse: bool = False) -> tuple:
         self.fetches += 1
         data = self.source.fetch(tile)
         known = {tile: data}
-        if self.neighbours and not data.empty:
+        if coarse and not data.empty:   # a stand-in: its apron extrapolated, no neighbour fetched
+            known.update((n, None) for n in neighbour_ids(tile).values() if n is not None)
+        elif self.neighbours and not data.empty:
             for n in neighbour_ids(tile).values():
                 if self._closed:   # shutting down: the result is dropped anyway
                     break
@@ -161,9 +196,11 @@ class TileLoader:
                     return
                 tile = self._queue.popleft()
                 self._queued.discard(tile)
+                coarse = tile in self._coarse_queued
+                self._coarse_queued.discard(tile)
                 self._flight.add(tile)
             try:
-                data, known = self._load(tile)
+                data, known = self._load(tile, coarse)
             except BaseException as err:   # noqa: BLE001 - kept for the frame's thread
                 with self._lock:
                     self._flight.discard(tile)
@@ -174,7 +211,7 @@ class TileLoader:
                 self._flight.discard(tile)
                 if self._closed:
                     return
-                self._store(tile, data, known)
+                self._store(tile, data, known, coarse)
                 self.arrivals += 1
                 self._lock.notify_all()
             callback = self.on_arrival

@@ -41,8 +41,7 @@ class ExportMixin:
         """The last frame (as shown, text included) drawn once more and saved; tiles it lacked
         (streaming) are loaded first."""
         self._complete_last_frame()
-        self._screenshot_next = path
-        self._present()
+        self._present(shot=path)
 
     def url_state(self):
         from datetime import datetime

@@ -54,9 +54,10 @@ class FrameMixin:
             self._present(extra=["compiling ..."])   # the old picture while the driver works
         camera = self.controller.camera
         start = time.perf_counter()
-        # tiles stream in (frames draw what has arrived), except the first frame, which has no
-        # tile to stand in for the missing ones yet, and a frame to be saved (P, SIGUSR1)
-        wait = self.frames == 0 or self._screenshot_next is not None
+        # tiles stream in (frames draw what has arrived, coarse stand-ins first), the first frame
+        # too (the sky and whatever is loaded, at once); only a frame to be saved (P, SIGUSR1) waits
+        shot = self._screenshot_next   # asked for before this frame began: it waits, and is saved
+        wait = shot is not None
         try:
             frame = self.pipeline.render(camera, settings, wait=wait)
         except ProgramBuildError as err:   # a variant whose first build fails: nothing to keep
@@ -80,7 +81,7 @@ class FrameMixin:
                         first_draw_ms=round(s.driver_first_draw_ms, 2))
         self._show_image(frame.image)
         self.frame_pending.append(s.pending)
-        self._present()
+        self._present(shot=shot)
         self.frames += 1
         self.frame_times.append(self._now())
         self.frame_cameras.append(camera.position.tolist())
@@ -161,7 +162,10 @@ class FrameMixin:
                     self._overlay_tex = self.ctx.texture(size, 4, np.ascontiguousarray(rgba).tobytes())
         return self._overlay_tex
 
-    def _present(self, extra=()) -> None:
+    def _present(self, extra=(), shot: str | None = None) -> None:
+        """The frame texture and the overlay on the window; ``shot``: saved as PNG too (a frame
+        that waited for its tiles; a request that came in while a streamed frame was drawn waits
+        for the next one)."""
         import glfw
         import moderngl
 
@@ -180,7 +184,8 @@ class FrameMixin:
             overlay.use(0)
             self.present_vao.render(moderngl.TRIANGLES, vertices=3)
             ctx.disable(moderngl.BLEND)
-        if self._screenshot_next and not extra:
-            self._save_screen(self._screenshot_next)
-            self._screenshot_next = None
+        if shot and not extra:
+            self._save_screen(shot)
+            if self._screenshot_next == shot:
+                self._screenshot_next = None
         glfw.swap_buffers(self.window)

@@ -42,7 +42,10 @@ class LoopMixin:
         glfw.wait_events_timeout(max(timeout, 0.001))
 
     def _step(self) -> None:
-        for event in self.script.due(self.frames, self._now()):
+        due = self.script.due(self.frames, self._now())
+        if due:   # scripted input picks the picture (orbit pivot, zoom point, move speed): a
+            self._complete_last_frame()   # complete one, so runs repeat exactly however tiles came
+        for event in due:
             self._play(event)
         if self._stop_reason is not None:
             return

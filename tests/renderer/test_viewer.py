@@ -399,9 +399,13 @@ runpy.run_path(sys.argv[0], run_name="__main__")
 '''
 
 
+FIRST_FRAME_S = 0.5   # from the window (and GL) open to the first frame swapped, llvmpipe, 320x180
+
+
 def test_streamed_tiles_never_stall_a_frame_and_arrivals_redraw_on_demand(display, tmp_path, gl_context):
-    """A source 0.3 s per fetch: after zooming in, frames draw at once while the new tiles load
-    (on demand, each arrival draws a frame) and the last one is complete, as render's."""
+    """A source 0.3 s per fetch: the first frame is shown at once, and after zooming in frames
+    draw at once while the new tiles load (on demand, each arrival draws a frame); the last one
+    is complete, as render's."""
     wrapper = tmp_path / "slow_view.py"
     wrapper.write_text(_SLOW_VIEW.format(delay=0.3))
     (tmp_path / "script.json").write_text(json.dumps([{"frame": 1, "scroll": 3}]))
@@ -415,7 +419,8 @@ def test_streamed_tiles_never_stall_a_frame_and_arrivals_redraw_on_demand(displa
     assert run.returncode == 0, run.stderr
     doc = json.loads(report.read_text())
     pending, ms = doc["frame_pending"], doc["frame_ms"]
-    assert pending[0] == 0, "the first frame waits: nothing is loaded to stand in yet"
+    # the first frame does not wait for tiles: shown at once (the sky, 2.4 s later when it waited)
+    assert pending[0] > 0 and doc["frame_times"][0] < FIRST_FRAME_S, (doc["frame_times"][:2], pending)
     assert pending[1] > 0 and pending[-1] == 0, pending
     streamed = [m for m, p in zip(ms, pending) if p]
     assert streamed and max(streamed) < 250, f"frames waited on tiles: {ms} ({pending})"
