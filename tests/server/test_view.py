@@ -81,6 +81,33 @@ def dem_server(austria_dem_path, tmp_path):
         server.stop()
 
 
+def render_request(gl_context, request):
+    """``Pipeline.render`` of a ``SceneRequest`` as ``cli.py render`` draws it (no attribution
+    text): (the frame, the settings built for it)."""
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.render import build_scene
+    from shaderkit.renderer.scene.settings import RenderSettings
+
+    source, _, camera, settings = build_scene(RenderSettings(), request, log=lambda message: None)
+    pipeline = Pipeline(gl_context, source)
+    try:
+        frame = pipeline.render(camera, settings)
+    finally:
+        pipeline.release()
+    assert gl_context.error == "GL_NO_ERROR"
+    return frame, settings
+
+
+def module_dem_server(austria_dem_path, tmp_path_factory):
+    """One ``cli.py serve --dem`` of the project's shaders for a module's tests: its base URL
+    (a module wraps it: ``dem_server = pytest.fixture(scope="module")(module_dem_server)``)."""
+    server = DemServer(SHADERS, austria_dem_path, tmp_path_factory.mktemp("serve") / "serve.log")
+    try:
+        yield server.url
+    finally:
+        server.stop()
+
+
 async def load_view(page, url: str) -> list[str]:
     console = []
     page.on("console", lambda msg: console.append(f"{msg.type}: {msg.text}"))

@@ -22,7 +22,7 @@ import io
 import numpy as np
 import pytest
 
-from tests.server.test_view import SHADERS, DemServer, load_view
+from tests.server.test_view import load_view, module_dem_server
 
 pytestmark = [pytest.mark.asyncio, pytest.mark.browser, pytest.mark.slow]
 
@@ -33,13 +33,7 @@ MAX_SHARE_DIFF = 0.01      # page vs renderer, terrain share of the frame
 MIN_CUT = 0.03             # uncut share - cut share
 
 
-@pytest.fixture(scope="module")
-def dem_server(austria_dem_path, tmp_path_factory):
-    server = DemServer(SHADERS, austria_dem_path, tmp_path_factory.mktemp("serve") / "serve.log")
-    try:
-        yield server.url
-    finally:
-        server.stop()
+dem_server = pytest.fixture(scope="module")(module_dem_server)
 
 
 def _query() -> str:

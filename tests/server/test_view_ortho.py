@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.server.test_view import SHADERS, load_view
+from tests.server.test_view import SHADERS, load_view, render_request
 
 pytestmark = [pytest.mark.asyncio, pytest.mark.browser, pytest.mark.slow]
 
@@ -62,18 +62,9 @@ def _query() -> str:
 
 
 def _render(gl_context, folder: Path, query: str):
-    from shaderkit.renderer.gpu.pipeline import Pipeline
-    from shaderkit.renderer.render import SceneRequest, build_scene
-    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.render import SceneRequest
 
-    request = SceneRequest(tiles=str(folder), size=SIZE, fixed_light=True, url=query)
-    source, _, camera, settings = build_scene(RenderSettings(), request, log=lambda message: None)
-    pipeline = Pipeline(gl_context, source)
-    try:
-        frame = pipeline.render(camera, settings)
-    finally:
-        pipeline.release()
-    assert gl_context.error == "GL_NO_ERROR"
+    frame, _ = render_request(gl_context, SceneRequest(tiles=str(folder), size=SIZE, fixed_light=True, url=query))
     return frame.image, frame.stats, frame.albedo_kinds
 
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.server.test_view import PROJECT_ROOT, SHADERS, DemServer, _url_decode, load_view
+from tests.server.test_view import PROJECT_ROOT, SHADERS, DemServer, _url_decode, load_view, render_request
 from tests.server.test_view_vs_render import SIZE, VIEWPORT, _preset_query  # noqa: F401 (VIEWPORT: the browser's size)
 
 PROGRAMS = ("atmosphere_bg", "tile", "compose")
@@ -93,18 +93,11 @@ def _query(config_changes: dict) -> str:
 def _render(gl_context, dem: Path, query: str):
     """Pipeline.render of ``render --preset grossglockner --fixed-light --url QUERY``: (image, the
     program hash per program for es300 as the manifest names it, the axis values)."""
-    from shaderkit.renderer.gpu.pipeline import Pipeline
-    from shaderkit.renderer.render import SceneRequest, build_scene
-    from shaderkit.renderer.scene.settings import RenderSettings, scene_model
+    from shaderkit.renderer.render import SceneRequest
+    from shaderkit.renderer.scene.settings import scene_model
 
-    request = SceneRequest(dem=str(dem), preset="grossglockner", size=SIZE, fixed_light=True, url=query)
-    source, _, camera, settings = build_scene(RenderSettings(), request, log=lambda message: None)
-    pipeline = Pipeline(gl_context, source)
-    try:
-        frame = pipeline.render(camera, settings)
-    finally:
-        pipeline.release()
-    assert gl_context.error == "GL_NO_ERROR"
+    frame, settings = render_request(gl_context, SceneRequest(dem=str(dem), preset="grossglockner", size=SIZE,
+                                                              fixed_light=True, url=query))
     return frame.image, scene_model().normalize(settings.axis_values())
 
 

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.server.test_view import SHADERS, DemServer, load_view
+from tests.server.test_view import load_view, module_dem_server, render_request
 
 pytestmark = [pytest.mark.asyncio, pytest.mark.browser, pytest.mark.slow]
 
@@ -48,14 +48,7 @@ MAX_SILHOUETTE = 0.005    # terrain in one only (0.0000, 0.0009)
 MAX_MEAN_SHIFT = 2.0      # per channel mean    (1.0, 0.3)
 
 
-@pytest.fixture(scope="module")
-def dem_server(austria_dem_path, tmp_path_factory):
-    """One ``cli.py serve --dem`` of the project's shaders for both presets: its base URL."""
-    server = DemServer(SHADERS, austria_dem_path, tmp_path_factory.mktemp("serve") / "serve.log")
-    try:
-        yield server.url
-    finally:
-        server.stop()
+dem_server = pytest.fixture(scope="module")(module_dem_server)   # one server for both presets
 
 
 def _preset_query(name: str) -> str:
@@ -69,20 +62,12 @@ def _preset_query(name: str) -> str:
 
 
 def _render(gl_context, dem: Path, name: str, query: str):
-    from shaderkit.renderer.gpu.pipeline import Pipeline
-    from shaderkit.renderer.render import SceneRequest, build_scene
-    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.render import SceneRequest
 
-    request = SceneRequest(dem=str(dem), preset=name, size=SIZE, fixed_light=True, url=query)
-    source, _, camera, settings = build_scene(RenderSettings(), request, log=lambda message: None)
+    frame, settings = render_request(gl_context, SceneRequest(dem=str(dem), preset=name, size=SIZE,
+                                                              fixed_light=True, url=query))
     assert (settings.ssao, settings.csm, settings.height_lines, settings.normal_mode, settings.phong) == \
         (False, False, 0, 1, True)                 # what the page draws
-    pipeline = Pipeline(gl_context, source)
-    try:
-        frame = pipeline.render(camera, settings)
-    finally:
-        pipeline.release()
-    assert gl_context.error == "GL_NO_ERROR"
     return frame.image, frame.stats.tiles
 
 
