@@ -236,9 +236,33 @@ def variant_entry(entry: Mapping, variant: str, target: str) -> dict | None:
         axes, order = entry["axes"], entry["order"]
         if sorted(values) != order or any(values[a] not in axes[a]["values"] for a in order):
             return None
-        index = at["variants"].get(variant_code(order, axes, values))
-        return None if index is None else {"program": at["programs"][index], "stages": dict(at["stages"])}
+        return matrix_row(at, variant_code(order, axes, values))
     return entry.get("variants", {}).get(variant, {}).get(target)
+
+
+def matrix_row(at: Mapping, code: str) -> dict | None:
+    """{"program": hash, "stages": {stage: residual hash}} of ``code`` in a matrix entry's
+    table at one target (``entry["targets"][target]``), None when it lists no such variant."""
+    index = at["variants"].get(code)
+    return None if index is None else {"program": at["programs"][index], "stages": dict(at["stages"])}
+
+
+def variant_names(entry: Mapping, target: str) -> list[str]:
+    """The names of the variants a program entry lists at ``target``, in either format, sorted."""
+    if "targets" in entry and "variants" not in entry:
+        at = entry["targets"].get(target)
+        return sorted(variant_name(variant_values(entry, code)) for code in (at["variants"] if at else ()))
+    return sorted(v for v, per in entry.get("variants", {}).items() if target in per)
+
+
+def variant_values(entry: Mapping, code: str) -> dict[str, int]:
+    """``variant_code``'s inverse: the axis values of a matrix entry's variant code."""
+    axes, order = entry["axes"], entry["order"]
+    if any(len(axes[a]["values"]) > _DIGITS for a in order):
+        digits = [int(d) for d in code.split(".")]
+    else:
+        digits = [int(d, _DIGITS) for d in code]
+    return {a: axes[a]["values"][i] for a, i in zip(order, digits)}
 
 
 def variant_code(order, axes: Mapping, values: Mapping) -> str:

@@ -30,7 +30,7 @@ from collections.abc import Mapping
 
 from .atomic_dir import write_tree
 from .bundle import (MANIFEST, MATRIX_FORMAT, BundleError, blob_path, manifest_bytes, origin_bytes,
-                     origin_path, variant_code)
+                     matrix_row, origin_path, variant_code)
 from .errors import ShaderkitError
 
 def variant_text(text: str, defines: Mapping, values: Mapping) -> str:
@@ -44,12 +44,10 @@ def variant_text(text: str, defines: Mapping, values: Mapping) -> str:
 def matrix_variant(doc: Mapping, program: str, target: str, values: Mapping) -> tuple[str, dict]:
     """(program hash, {stage: residual hash}) of a variant of ``program`` at ``target``."""
     entry = doc["programs"][program]
-    at = entry["targets"][target]
-    code = variant_code(entry["order"], entry["axes"], values)
-    index = at["variants"].get(code)
-    if index is None:
+    row = matrix_row(entry["targets"][target], variant_code(entry["order"], entry["axes"], values))
+    if row is None:
         raise BundleError(f"{program}: {dict(values)} is not a variant (constraints)", "variant")
-    return at["programs"][index], dict(at["stages"])
+    return row["program"], row["stages"]
 
 
 # -- writing ------------------------------------------------------------------------------------

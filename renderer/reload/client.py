@@ -82,8 +82,7 @@ class Revision:
             return
         programs = self.manifest["programs"]
         wanted = only if only is not None else (
-            (name, variant_name(dict(zip(e["order"], _decode(code, e)))))
-            for name, e in sorted(programs.items()) for code in e["targets"].get(target, {}).get("variants", ()))
+            (name, v) for name, e in sorted(programs.items()) for v in bundle.variant_names(e, target))
         for program, variant in sorted(wanted):
             entry = programs.get(program)
             found = bundle.variant_entry(entry, variant, target) if entry is not None else None
@@ -126,12 +125,6 @@ class Revision:
         return by_hash, out
 
 
-def _decode(code: str, entry: Mapping) -> list[int]:
-    """A matrix variant code's values (``bundle.variant_code``'s inverse)."""
-    axes = entry["axes"]
-    if any(len(axes[a]["values"]) > 36 for a in entry["order"]):
-        return [axes[a]["values"][int(d)] for a, d in zip(entry["order"], code.split("."))]
-    return [axes[a]["values"][int(d, 36)] for a, d in zip(entry["order"], code)]
 
 
 @dataclass

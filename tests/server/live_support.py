@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from shaderkit.bundle import variant_entry
+from shaderkit.bundle import variant_names as bundle_variant_names
 from shaderkit.server import keys
 
 MANIFEST = """\
@@ -59,12 +60,7 @@ def stage_hash(doc: dict, program: str = "main", variant: str = "FOG=0,MODE=0", 
 
 def variant_names(doc: dict, program: str, target: str = "es300") -> list[str]:
     """The variant names a manifest lists for ``program`` at ``target``, in either format."""
-    entry = doc["programs"][program]
-    if "variants" in entry:
-        return sorted(v for v, per in entry["variants"].items() if target in per)
-    axes, order = entry["axes"], entry["order"]
-    return sorted(",".join(f"{a}={axes[a]['values'][int(d, 36)]}" for a, d in zip(order, code))
-                  for code in entry["targets"][target]["variants"])
+    return bundle_variant_names(doc["programs"][program], target)
 
 
 async def rebuild(holder):

@@ -115,6 +115,13 @@ def test_variant_codes():
     assert variant_code(["A", "B"], axes, {"A": 1, "B": 39}) == "1.39"   # more than 36 values
     with pytest.raises(BundleError):
         variant_code(["A"], axes, {"A": 3})
+    # and back: the codes' values, and the names a table lists
+    assert bundle.variant_values({"axes": axes, "order": ["A", "C"]}, "21") == {"A": 2, "C": 7}
+    assert bundle.variant_values({"axes": axes, "order": ["A", "B"]}, "1.39") == {"A": 1, "B": 39}
+    entry = {"axes": axes, "order": ["A", "C"],
+             "targets": {"gl330": {"stages": {}, "programs": ["p"], "variants": {"21": 0, "00": 0}}}}
+    assert bundle.variant_names(entry, "gl330") == ["A=0,C=5", "A=2,C=7"]
+    assert bundle.variant_names(entry, "es300") == []
 
 
 def _fsize_limit(limit: int):
