@@ -16,7 +16,7 @@ import numpy as np
 from shaderkit.renderer.errors import SourceReadError, TileServerError
 from shaderkit.renderer.terrain.albedo import tile_albedo
 from shaderkit.renderer.terrain.apron import neighbour_ids, square_heights, tile_heights_with_apron
-from shaderkit.renderer.terrain.geo import TileId, tile_bounds
+from shaderkit.renderer.terrain.geo import TileId, height_scale, latitude_of_y, tile_bounds, tile_vertex_grid
 from shaderkit.renderer.terrain.heights import TILE_SIZE, rgb_to_raw
 from shaderkit.renderer.terrain.tiledata import TileData
 from shaderkit.renderer.terrain.tilesource import fetch_all
@@ -169,6 +169,50 @@ def with_nodata_channel(raw: np.ndarray, valid: np.ndarray | None) -> np.ndarray
     if pad:
         nodata = np.pad(nodata, pad, mode="edge")
     return np.ascontiguousarray(np.stack([raw, nodata], axis=-1))
+
+
+def cut_heights(data: TileData) -> np.ndarray:
+    """World z of the tile's valid samples beside a no-data one (4-neighbours): the last vertices
+    before tile_geometry.glsl's cut.  Empty for a tile without a mask (or an empty tile)."""
+    if data.valid is None or data.height_rgb is None:
+        return np.empty(0)
+    nodata = ~np.asarray(data.valid, dtype=bool)
+    beside = np.zeros_like(nodata)
+    beside[1:] |= nodata[:-1]
+    beside[:-1] |= nodata[1:]
+    beside[:, 1:] |= nodata[:, :-1]
+    beside[:, :-1] |= nodata[:, 1:]
+    rows, cols = np.nonzero(beside & ~nodata)
+    _, ys = tile_vertex_grid(data.tile, nodata.shape[0])
+    return data.heights_m()[rows, cols] * height_scale(latitude_of_y(ys[rows, cols]))
+
+
+def _centre_y(tile: TileId) -> float:
+    b = tile_bounds(tile)
+    return 0.5 * (b.ymin + b.ymax)
+
+
+def ground_height(tiles: list[TileData], camera_z: float) -> float:
+    """World z of the plane atmosphere_bg.frag shows beyond the data (its ``ground_height``).
+
+    The median height of the cut (``cut_heights`` of the drawn tiles) below the camera, so that
+    the ground meets the terrain's last pixels at the distance they are seen at and the haze on
+    both sides matches (ground shows just past a cut point only when the ray passes over it,
+    downwards: cut points above the camera never border it); where no drawn tile reaches no
+    data (a tile tree that simply ends) the median of the drawn tiles' heights; 0 (sea level,
+    as the original) without tiles.  At most 1 m below the camera: a plane above it would face
+    away from every downward ray.
+    """
+    cut = [h for h in (cut_heights(d) for d in tiles) if h.size]
+    if cut:
+        cut = np.concatenate(cut)
+        below = cut[cut < camera_z]
+        height = float(np.median(below if below.size else cut))
+    else:
+        medians = [float(np.median(d.heights_m()) * height_scale(latitude_of_y(_centre_y(d.tile))))
+                   for d in tiles if d.height_rgb is not None]
+        height = float(np.median(medians)) if medians else 0.0
+    return min(height, float(camera_z) - 1.0)
 
 
 def relative_bounds(tile: TileId, camera_position) -> tuple[float, float, float, float]:

@@ -40,7 +40,7 @@ from shaderkit.resources import bundled_manifest
 
 from .gbuffer import Targets
 from .gl_context import RawGL
-from .passes_geometry import TileDrawer, TileTextures
+from .passes_geometry import TileDrawer, TileTextures, ground_height
 from .program_cache import ProgramCache
 from .shadowing import HeightmapBuilder, cascades_needed
 from .shadows import CASCADE_PLANES, shadow_config
@@ -112,6 +112,8 @@ class Pipeline(TileChoice):
         self._warm_s = 0.0
         self.last_frame: Frame | None = None
         self.overrides: dict = {}  # program name -> handle used instead (benchmarks: uber shaders)
+        self.ground_from_data = True  # the ground beyond the data at the cut's height (False: z = 0)
+        self.last_ground_height = 0.0  # world z of that plane in the last frame
         self._forward_fbo = None   # (output target, G-buffer, framebuffer) of the forward frame
         # streaming (the viewer): tiles load on worker threads, a frame draws what has arrived
         self.loader = None
@@ -238,7 +240,9 @@ class Pipeline(TileChoice):
         stats.triangles = TRIANGLES_PER_TILE * len(tiles)
 
         with self._stage("atmosphere"):
-            self._screen(handles["atmosphere_bg"], t.sky.fbo, {})
+            ground = ground_height(tiles, camera.position[2]) if self.ground_from_data else 0.0
+            self.last_ground_height = ground
+            self._screen(handles["atmosphere_bg"], t.sky.fbo, {}, ground_height=ground)
         shadow_textures, shadow_uniforms = {}, {}
         if "shadowmap" in handles:
             with self._stage("shadows"):

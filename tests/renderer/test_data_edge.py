@@ -22,6 +22,25 @@ Measured on llvmpipe, the default camera and sun at 320 x 180 (1280 x 720 in bra
             darkest row 0.87 (0.85).  The terrain's own spread there: sd 11 (8 %).  Bounds: the
             ratio within 0.75 .. 1.25 and no band row below 0.6 x the terrain, far from the old
             values, with room for other Mesa versions (the goldens allow 6/255 per channel).
+            (With the ground at the cut's height, below: 126.7 against 139.6, ratio 0.91 (0.87),
+            darkest row 0.86 (0.84).)
+
+The ground's height (item 3, the cut): the plane sat at z = 0 while a DEM may end at 500-3000 m,
+so the rays just past the cut ran on to a plane cam_z / (cam_z - cut_z) times farther than the
+cut's last pixels (1.6-2.3x in the views below), through more haze.  Now it sits at the median
+height of the cut's last valid samples below the camera (passes_geometry.ground_height,
+atmosphere_bg.frag's ground_height).  Measured at 320 x 180 with ``cut_step`` (the median over
+columns of the step between the 3 terrain rows below the far edge and the 3 background rows
+above it, below the horizon), z = 0 -> now:
+  a plateau at 2000 m painted in the ground's own albedo, camera 1500 m above, across its edge
+  (only the haze can differ): |dL| 6.5 -> 0.4, mean |dRGB| 10.1 -> 1.0 (at 600 m: 2.4 -> 0.6).
+  Austria, the Dolomites edge (the cut's median 1540 m) from 46.3 N 11.5 E, 3500 m: |dL|
+  23.7 -> 14.0, |dRGB| 23.3 -> 15.6.
+  The lowland edges of the embedded DEM (500-650 m) get 1.5-2 levels more step (default view
+  14.6 -> 16.3; from 36.70 N 84.25 W, 1500 m, north over its north edge 27.4 -> 29.6): there the
+  step is the neutral ground albedo against the brighter lowland tint under a low sun, which the
+  extra haze of the farther z = 0 plane had partly hidden.  No skirt: the ground is a background
+  without depth, so a cut seen from above shows no gap, and a wall down to it would add a lit cliff.
 """
 
 from __future__ import annotations
@@ -44,6 +63,12 @@ EDGE_SLACK_M = 150.0          # half a z-12 vertex spacing (61 m) + one DEM cell
 GROUND_RATIO = (0.75, 1.25)   # band mean luminance / terrain mean luminance beside it (old 0.38, now 0.92)
 DARKEST_ROW_RATIO = 0.6       # the darkest band row / the terrain's mean (old 0.23, now 0.87)
 NEAR_ROWS = 12                # how far above / below the terrain's far edge the two samples reach
+STEP_ROWS = 3                 # cut_step: rows each side of the terrain's far edge
+# the plateau painted in the ground's albedo: only the haze can differ (z = 0: 6.5 / 10.1, now 0.4 / 1.0)
+MATCHED_STEP_MAX = (2.0, 3.0)   # |dL|, mean |dRGB| in 1/255 steps
+# the Dolomites edge (z = 0: 23.7 / 23.3, now 14.0 / 15.6): half-way, room for Mesa rounding both ways
+DOLOMITES_STEP_MAX = (18.0, 19.0)
+DOLOMITES_VIEW = "campos=46.3_11.5_3500&lookat=46.0_11.5_1500"  # from 46.3 N 11.5 E, 3500 m, south
 
 
 def _luminance(rgb: np.ndarray) -> np.ndarray:
@@ -198,3 +223,161 @@ def test_the_es_texts_discard_where_desktop_gl_clips(gl_ok, embedded_pipeline): 
     print(f"terrain masks differ in {int(differ.sum())} of {differ.size} pixels")
     assert differ.mean() <= 0.001, int(differ.sum())
     assert outside_dem(frame, discarded, embedded_pipeline.source.dem)["pixels"] == 0
+
+
+# -- the ground's height ------------------------------------------------------------------------------
+
+def cut_step(frame, position) -> dict:
+    """The brightness / colour step across the terrain's far edge where background lies beyond it
+    below the horizon: per column, the mean of the STEP_ROWS terrain rows from the top terrain
+    pixel against the STEP_ROWS background rows above it (all ground rays: the sky column's centre
+    ray points down there); the medians over those columns of |dL|, dL and mean |dRGB|."""
+    camera = frame.camera
+    w, h = camera.viewport
+    dz = camera.ray_direction(camera.pixel_to_ndc(np.full(h, w / 2.0), np.arange(h) + 0.5))[:, 2]
+    image = frame.image.astype(np.float64)
+    lum = _luminance(frame.image)
+    terrain = position[..., 3] > 0
+    d_lum, d_rgb = [], []
+    for x in range(w):
+        rows = np.flatnonzero(terrain[:, x])
+        if rows.size == 0 or rows[0] < STEP_ROWS:
+            continue
+        top = rows[0]
+        below, above = slice(top, top + STEP_ROWS), slice(top - STEP_ROWS, top)
+        if not terrain[below, x].all() or not (dz[above] < 0).all():
+            continue
+        d_lum.append(lum[below, x].mean() - lum[above, x].mean())
+        d_rgb.append(np.abs(image[below, x].mean(axis=0) - image[above, x].mean(axis=0)).mean())
+    if not d_lum:
+        return {"columns": 0}
+    return {"columns": len(d_lum), "lum": float(np.median(np.abs(d_lum))),
+            "signed_lum": float(np.median(d_lum)), "rgb": float(np.median(d_rgb))}
+
+
+def _steps_old_and_new(pipeline, camera, settings) -> dict:
+    """cut_step with the ground at z = 0 (the old plane) and at the data's height (now)."""
+    steps = {}
+    try:
+        for name, from_data in (("z0", False), ("data", True)):
+            pipeline.ground_from_data = from_data
+            frame = pipeline.render(camera, settings)
+            steps[name] = cut_step(frame, pipeline.targets.gbuffer.read_all("position"))
+            steps[name]["ground_z"] = pipeline.last_ground_height
+    finally:
+        pipeline.ground_from_data = True
+    return steps
+
+
+def _tile_data(heights_m, valid=None, lon=11.0, lat=47.0):
+    from shaderkit.renderer.terrain.geo import tile_for_lonlat
+    from shaderkit.renderer.terrain.heights import encode_heights
+    from shaderkit.renderer.terrain.tiledata import TileData
+
+    return TileData(tile_for_lonlat(lon, lat, 12), encode_heights(heights_m), None, valid)
+
+
+def test_the_ground_height_is_the_cut_below_the_camera():
+    """Pure numpy: the cut's samples (valid beside no data), not the tile's other heights; only
+    those below the camera; never above it; the drawn tiles' median without a cut; 0 without tiles."""
+    from shaderkit.renderer.gpu.passes_geometry import ground_height
+    from shaderkit.renderer.terrain.geo import height_scale, latitude_of_y, tile_bounds
+
+    heights = np.full((65, 65), 1000.0)
+    heights[:, 39] = 1200.0       # the last valid column: the cut
+    heights[33:, 39] = 800.0      # its southern half lower
+    heights[:, 40:] = 300.0       # extrapolated over no data
+    valid = np.ones((65, 65), dtype=bool)
+    valid[:, 40:] = False
+    tile = _tile_data(heights, valid)
+    b = tile_bounds(tile.tile)
+    sec = float(height_scale(latitude_of_y(0.5 * (b.ymin + b.ymax))))
+
+    high_camera = 1e5
+    assert math.isclose(ground_height([tile], high_camera), 1200.0 * sec, rel_tol=1e-3)  # 33 of 65 rows
+    assert math.isclose(ground_height([tile], 1000.0 * sec), 800.0 * sec, rel_tol=1e-3)  # the lower half only
+    assert ground_height([tile], 700.0 * sec) == 700.0 * sec - 1.0  # never above the camera
+    plain = [_tile_data(np.full((65, 65), h)) for h in (300.0, 500.0, 900.0)]
+    assert math.isclose(ground_height(plain, high_camera), 500.0 * sec, rel_tol=1e-3)
+    assert ground_height([], high_camera) == 0.0
+
+
+class PaintedGround:
+    """A tile source whose tiles carry an ortho photo of one colour: the albedo of the ground
+    plane beyond the data (atmosphere_bg.frag's GROUND_ALBEDO, read from the shader)."""
+
+    def __init__(self, source):
+        import re
+
+        from .pipeline_support import PROJECT
+
+        text = (PROJECT / "shaders" / "atmosphere_bg.frag").read_text()
+        found = re.search(r"GROUND_ALBEDO = vec3\(([^)]*)\)", text)
+        albedo = [float(v) for v in found.group(1).split(",")]
+        self.ortho = np.empty((256, 256, 3), dtype=np.uint8)
+        self.ortho[...] = np.rint(np.asarray(albedo) * 255.0).astype(np.uint8)
+        self.source = source
+        self.coverage = source.coverage
+        self.max_zoom = source.max_zoom
+        self.name = source.name
+
+    def fetch(self, tile):
+        from shaderkit.renderer.terrain.tiledata import TileData
+
+        data = self.source.fetch(tile)
+        return TileData(data.tile, data.height_rgb, self.ortho, data.valid)
+
+    def height_range(self, tile):
+        return self.source.height_range(tile)
+
+
+def test_the_cut_vanishes_where_the_terrain_is_the_ground(gl_ok, gl_context, shared_cache):  # noqa: F811
+    """A flat plateau at 2000 m in the ground's own albedo, lit as the ground (normal +z): across
+    its edge only the haze can differ, so the cut shows only where the ground is at another
+    distance than the terrain's last pixels: at z = 0 (the reversed check), not at the cut's height."""
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.scene.camera import Camera
+    from shaderkit.renderer.scene.settings import RenderSettings
+    from shaderkit.renderer.terrain.demtiles import DemTileSource
+    from shaderkit.renderer.terrain.geo import lat_lon_alt_to_world
+
+    from .pipeline_support import analytic_dem
+
+    lat0, lon0, alt = 47.0, 11.0, 2000.0
+    dem = analytic_dem(lambda x, y: np.full_like(x * y, alt), lat0, lon0, 0.15, 0.1, 0.002, "plateau 2000 m")
+    pipeline = Pipeline(gl_context, PaintedGround(DemTileSource(dem)), cache=shared_cache)
+    camera = Camera(lat_lon_alt_to_world(lat0 - 0.05, lon0, alt + 1500.0),
+                    lat_lon_alt_to_world(lat0 + 0.2, lon0, alt - 800.0), SIZE, 60.0)
+    try:
+        steps = _steps_old_and_new(pipeline, camera, RenderSettings())
+    finally:
+        pipeline.release()
+    print(f"step at the cut, matched albedo: {steps}")
+    new, old = steps["data"], steps["z0"]
+    assert new["columns"] >= 0.9 * SIZE[0] and old["columns"] >= 0.9 * SIZE[0], steps
+    assert math.isclose(new["ground_z"], alt / math.cos(math.radians(lat0)), rel_tol=1e-3), steps
+    assert new["lum"] <= MATCHED_STEP_MAX[0] and new["rgb"] <= MATCHED_STEP_MAX[1], steps
+    assert old["lum"] > 2 * MATCHED_STEP_MAX[0] and old["rgb"] > 2 * MATCHED_STEP_MAX[1], steps
+
+
+def test_the_dolomites_edge_meets_a_ground_at_its_height(gl_ok, gl_context, shared_cache,  # noqa: F811
+                                                          austria_dem_path):
+    """The Austria DEM ends in the Dolomites at 1.5-2.4 km: from 46.3 N 11.5 E at 3500 m looking
+    south (the render command's scene for this URL, its default sun), the step at the cut stays
+    within DOLOMITES_STEP_MAX; the old ground at z = 0 does not."""
+    from shaderkit.renderer.gpu.pipeline import Pipeline
+    from shaderkit.renderer.render import SceneRequest, build_scene
+    from shaderkit.renderer.scene.settings import RenderSettings
+
+    request = SceneRequest(size=SIZE, dem=str(austria_dem_path), url=DOLOMITES_VIEW)
+    source, _, camera, settings = build_scene(RenderSettings(), request, log=lambda _m: None)
+    pipeline = Pipeline(gl_context, source, cache=shared_cache)
+    try:
+        steps = _steps_old_and_new(pipeline, camera, settings)
+    finally:
+        pipeline.release()
+    print(f"step at the Dolomites edge: {steps}")
+    new, old = steps["data"], steps["z0"]
+    assert new["columns"] >= 0.9 * SIZE[0], steps
+    assert new["lum"] <= DOLOMITES_STEP_MAX[0] and new["rgb"] <= DOLOMITES_STEP_MAX[1], steps
+    assert old["lum"] > DOLOMITES_STEP_MAX[0] and old["rgb"] > DOLOMITES_STEP_MAX[1], steps
