@@ -35,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--screenshot", metavar="PATH", default=None,
                         help="on quitting, save the last frame as shown (text included) as PNG")
     parser.add_argument("--script", metavar="FILE", default=None,
-                        help="timed input: a JSON list of {frame|time, key|drag+button|scroll[, at]} "
+                        help="timed input: a JSON list of {frame|time, key|drag+button|scroll|click[, at]} "
                              "(README: Desktop viewer)")
     parser.add_argument("--quit-after", type=float, default=None, metavar="S",
                         help="quit after S seconds")
@@ -44,7 +44,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--on-demand", action="store_true",
                         help="start with the render loop on demand (F6): no frame while nothing changes")
     parser.add_argument("--no-hud", action="store_true", help="start with the HUD hidden (H)")
-    parser.add_argument("--panel", action="store_true", help="start with the parameter panel open (Tab)")
+    parser.add_argument("--panel", action="store_true", help="start with the parameter panel (imgui) open (Tab)")
     parser.add_argument("--stats", action="store_true", help="start with the statistics shown (F8)")
     parser.add_argument("--screenshot-dir", metavar="DIR", default=".",
                         help="where P saves view-NNN.png (default: the current folder)")

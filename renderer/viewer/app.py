@@ -6,12 +6,13 @@
     loop:  inputs (glfw callbacks, or --script events through the same handlers)
            -> frame boundary: shader edits (watched files or a served bundle) staged and swapped
            -> camera flight step -> if continuous, or anything changed: Pipeline.render
-           -> the frame as a texture on the window, the text overlay blended over it -> swap
+           -> the frame as a texture on the window, the text overlay and the imgui panel
+              blended over it -> swap
 
 Hotkeys: mouse left drag orbits about the picked point, right drag pans, wheel zooms towards
 the cursor; WASD / arrows move, PageUp / PageDown rise and sink; 1..9 fly to the presets in
-the data, 0 back to the start; O / Shift+O cycle the overlays; Tab the parameter panel (its
-keys: Up/Down, Left/Right); F5 reloads every shader from disk; F6 continuous / on demand;
+the data, 0 back to the start; O / Shift+O cycle the overlays; Tab the parameter panel (an
+imgui window: click and drag its widgets, or its keys Up/Down, Left/Right); F5 reloads every shader from disk; F6 continuous / on demand;
 F8 statistics; H the HUD; P a screenshot; U prints the URL state (``render --url``); Esc quits.
 SIGTERM (and closing the window) quit cleanly too; SIGUSR1 saves a screenshot as P does (for automation).
 
@@ -133,6 +134,10 @@ class Viewer(WindowMixin, InputMixin, ReloadMixin, FrameMixin, ExportMixin, Loop
         self.window = None
         self._good_state = None
         self._variant_error: str | None = None
+        self.ui = None                               # panel_ui.PanelUI, made with the GL context
+        self._ui_changed = False                     # the panel changed the state since the last step
+        self._ui_time = 0.0
+        self._last_compile: str | None = None        # the panel's note on the last variant compiled
 
     def _restore(self, state: ViewState) -> None:
         for f in dataclasses.fields(ViewState):

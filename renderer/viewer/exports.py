@@ -81,7 +81,15 @@ class ExportMixin:
                "continuous": self.continuous, "errors": self.shader_errors() if hasattr(self, "cache") else [],
                "camera": {"position": self.controller.position.tolist(),
                           "target": self.controller.target.tolist()},
-               "overlay": self.state.overlay, "presets": self.slots}
+               "overlay": self.state.overlay, "presets": self.slots,
+               "state": {"ssao": self.state.ssao, "shadows": self.state.shadows,
+                         "height_lines": self.state.height_lines, "quality": self.state.quality,
+                         "day": None if self.state.day is None else self.state.day.isoformat(),
+                         "minutes": self.state.minutes},
+               # the panel's widgets as last laid out (pixels x, y, w, h): where a script clicks
+               "panel": None if self.ui is None else {
+                   "visible": self.panel.visible, "frames": self.ui.frames, "rects": self.ui.rects,
+                   "window": self.ui.windows[0] if self.ui.windows else None}}
         try:
             with open(self.options.report, "w", encoding="utf-8") as fh:
                 json.dump(doc, fh, indent=1)

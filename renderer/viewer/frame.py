@@ -1,5 +1,6 @@
 """The viewer's frame: the settings of the view state, one ``Pipeline.render`` and the picture
-presented on the window with the text overlay (HUD, statistics, panel, shader errors) over it.
+presented on the window with the text overlay (HUD, statistics, shader errors) and the imgui
+panel over it.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from shaderkit.renderer.scene.settings import RenderSettings
 from .hud import ERROR_BG, ERROR_FG, Block, render_overlay
 
 HUD_REFRESH_S = 0.25     # the frame-rate text changes at most this often
+SCRIPT_DT = 1.0 / 30.0   # with --script, animation (and imgui) time advances this much per frame
 
 
 class FrameMixin:
@@ -79,6 +81,8 @@ class FrameMixin:
                        f"first draw {s.driver_first_draw_ms:.0f} ms")
             self._event("compile", programs=s.compiles, link_ms=round(s.driver_link_ms, 2),
                         first_draw_ms=round(s.driver_first_draw_ms, 2))
+            self._last_compile = (f"compiled {s.compiles} program(s): driver link {s.driver_link_ms:.0f} ms, "
+                                  f"first draw {s.driver_first_draw_ms:.0f} ms")
         self._show_image(frame.image)
         self.frame_pending.append(s.pending)
         self._present(shot=shot)
@@ -134,8 +138,6 @@ class FrameMixin:
             lines.append(f"lat {lat:.4f} lon {lon:.4f} alt {alt:.0f} m")
             lines.append(f"programs {st.compiles} linked, {st.swaps} swapped, link {st.link_seconds * 1e3:.0f} ms")
             blocks.append(Block(tuple(lines), "bottom_right"))
-        if self.panel.visible:
-            blocks.append(Block(tuple(self.panel.lines()), "left", highlight=self.panel.row + 1))
         errors = self.shader_errors()
         if errors:
             lines = ["shader error (the last good program keeps drawing; fix and save):"]
@@ -184,8 +186,36 @@ class FrameMixin:
             overlay.use(0)
             self.present_vao.render(moderngl.TRIANGLES, vertices=3)
             ctx.disable(moderngl.BLEND)
+        if self.panel.visible:
+            self._ui_frame((fw, fh), extra)
+            self.ui.draw((fw, fh))
         if shot and not extra:
             self._save_screen(shot)
             if self._screenshot_next == shot:
                 self._screenshot_next = None
         glfw.swap_buffers(self.window)
+
+    # -- the panel (panel_ui) ----------------------------------------------------------------------
+    def _panel_status(self, extra=()) -> list[str]:
+        """The panel's notes: a variant being compiled now, the last compile's driver times."""
+        lines = ["compiling ..."] if any(str(e).startswith("compiling") for e in extra) else []
+        if self._last_compile:
+            lines.append(self._last_compile)
+        recent = list(self.frame_ms)
+        if recent:
+            lines.append(f"frame {sum(recent) / len(recent):.0f} ms, {self.cache.stats.compiles} programs linked")
+        return lines
+
+    def _ui_frame(self, size, extra=()) -> None:
+        if self.scripted:   # scripted runs repeat exactly: imgui's clock steps as the animations'
+            dt = SCRIPT_DT
+        else:
+            now = self._now()
+            dt, self._ui_time = now - self._ui_time, now
+        if self.ui.frame(size, self._panel_status(extra), dt):
+            self._ui_changed = True   # drawn at the next loop step, with the new settings
+
+    def _settle_ui(self) -> None:
+        """One imgui frame for scripted input just queued (it is not presented)."""
+        if self.panel.visible:
+            self._ui_frame(self._framebuffer_size())

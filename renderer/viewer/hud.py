@@ -1,4 +1,4 @@
-"""Text over the picture: the HUD, the statistics, the parameter panel and shader errors.
+"""Text over the picture: the HUD, the statistics and shader errors (the panel is imgui's).
 
 Drawn with Pillow's built-in font (as ``contact_sheet`` draws the attribution), one character
 per fixed-width cell so a compiler's caret stays under the column it points at.  The result
@@ -21,7 +21,7 @@ WHITE = (255, 255, 255, 255)
 ERROR_FG = (255, 235, 235, 255)
 ERROR_BG = (150, 0, 0, 215)
 DARK_BG = (0, 0, 0, 150)
-ANCHORS = ("top_left", "top_right", "bottom_left", "bottom_right", "bottom", "left")
+ANCHORS = ("top_left", "top_right", "bottom_left", "bottom_right", "bottom")
 
 
 @functools.lru_cache(maxsize=1)
@@ -35,7 +35,6 @@ class Block:
     anchor: str = "top_left"
     fg: tuple = WHITE
     bg: tuple = DARK_BG
-    highlight: int | None = None    # a line drawn inverted (the panel's selected row)
 
 
 def wrap(lines, columns: int) -> list[str]:
@@ -74,7 +73,7 @@ def render_overlay(size: tuple[int, int], blocks) -> np.ndarray:
         lines = lines[: max(((h // 2 if full else h) - 2 * PAD) // LINE_H, 1)]
         box_w = w if full else max(len(line) for line in lines) * CELL_W + 2 * PAD
         box_h = len(lines) * LINE_H + 2 * PAD
-        corner = {"bottom": "bottom_left", "left": "top_left"}.get(block.anchor, block.anchor)
+        corner = "bottom_left" if full else block.anchor
         x = w - box_w if corner.endswith("right") else 0
         if corner.startswith("bottom"):
             y = h - box_h - offsets[corner]
@@ -85,10 +84,5 @@ def render_overlay(size: tuple[int, int], blocks) -> np.ndarray:
         offsets[corner] += box_h
         draw.rectangle((x, y, x + box_w - 1, y + box_h - 1), fill=block.bg)
         for i, line in enumerate(lines):
-            ly = y + PAD + i * LINE_H
-            fill = block.fg
-            if block.highlight == i:
-                draw.rectangle((x, ly - 1, x + box_w - 1, ly + LINE_H - 2), fill=block.fg)
-                fill = (0, 0, 0, 255)
-            _draw_text(draw, x + PAD, ly, line, fill)
+            _draw_text(draw, x + PAD, y + PAD + i * LINE_H, line, block.fg)
     return np.asarray(image)

@@ -1,5 +1,7 @@
 """The viewer's input dispatch: mouse gestures (orbit about the picked point, pan, zoom to the
 cursor), the hotkeys, preset flights and ``--script`` events played through the same handlers.
+While the panel is shown, the mouse over it (and a drag that began there) is imgui's
+(``panel_ui``), never the camera's.
 """
 
 from __future__ import annotations
@@ -39,10 +41,18 @@ class InputMixin:
 
     def press(self, button: str, x: float, y: float) -> None:
         self._cursor = (x, y)
+        if self.ui.wants_mouse(x, y):   # on the panel: imgui's, the camera stays
+            self.ui.mouse_pos(x, y)
+            self.ui.mouse_button(button, True)
+            self.ui.captured = button
+            self._drag = None
+            return
         self._drag = (button, x, y, self._pick(x, y))
 
     def cursor(self, x: float, y: float) -> None:
         self._cursor = (x, y)
+        if self.panel.visible:   # hover, and the drag of a slider
+            self.ui.mouse_pos(x, y)
         if self._drag is None:
             return
         button, lx, ly, pivot = self._drag
@@ -55,10 +65,17 @@ class InputMixin:
             self._touch()
         self._drag = (button, x, y, pivot)
 
-    def release(self) -> None:
+    def release(self, button: str = "left") -> None:
+        if self.ui.captured:
+            self.ui.mouse_button(self.ui.captured, False)
+            self.ui.captured = None
         self._drag = None
 
     def scroll(self, notches: float, x: float, y: float) -> None:
+        if self.ui.wants_mouse(x, y):
+            self.ui.mouse_pos(x, y)
+            self.ui.wheel(notches)
+            return
         self.controller.zoom(self._pick(x, y), notches)
         self._touch()
 
@@ -70,6 +87,8 @@ class InputMixin:
     def key(self, name: str, mods=()) -> None:
         """One key press (real or scripted)."""
         shift = "shift" in mods
+        if name == "Tab" and self.ui.captured:   # a drag on the panel, cut short by hiding it
+            self.release()
         if self.panel.visible and name in ("Up", "Down", "Left", "Right"):
             if name in ("Up", "Down"):
                 self.panel.move(-1 if name == "Up" else 1)
@@ -126,17 +145,25 @@ class InputMixin:
         self._note(f"flying to {label}")
 
     def _play(self, event: ScriptEvent) -> None:
+        """A scripted event; on the panel, imgui gets a frame after each step (as a real mouse
+        gives it: imgui reads one button change per frame)."""
         w, h = self.controller.viewport
         x, y = event.at if event.at is not None else (w / 2, h / 2)
         if event.kind == "key":
             self.key(event.key, event.mods)
-        elif event.kind == "drag":
+        elif event.kind in ("drag", "click"):
+            self.cursor(x, y)
+            self._settle_ui()
             self.press(event.button, x, y)
+            self._settle_ui()
             dx, dy = event.delta
-            steps = max(1, math.ceil(max(abs(dx), abs(dy)) / 8.0))
+            steps = max(1, math.ceil(max(abs(dx), abs(dy)) / 8.0)) if dx or dy else 0
             for i in range(1, steps + 1):
                 self.cursor(x + dx * i / steps, y + dy * i / steps)
-            self.release()
+                self._settle_ui()
+            self.release(event.button)
+            self._settle_ui()
         elif event.kind == "scroll":
             self.scroll(event.delta[1], x, y)
+            self._settle_ui()
         self._touch()

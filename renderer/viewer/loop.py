@@ -12,8 +12,9 @@ import signal
 import time
 from collections import deque
 
+from .frame import SCRIPT_DT
+
 IDLE_WAIT_S = 0.1        # on demand: the longest sleep (SIGTERM and a served bundle are seen then)
-SCRIPT_DT = 1.0 / 30.0   # with --script, animation time advances this much per frame
 
 
 class LoopMixin:
@@ -23,7 +24,8 @@ class LoopMixin:
         import glfw
 
         busy = (self.continuous or self.dirty or self.controller.flying or self._drag is not None
-                or self._reload_started is not None or self._tiles_arrived())
+                or self._reload_started is not None or self._tiles_arrived() or self._ui_changed
+                or (self.panel.visible and self.ui.pending))
         if busy:
             glfw.poll_events()
             return
@@ -47,6 +49,9 @@ class LoopMixin:
             self._complete_last_frame()   # complete one, so runs repeat exactly however tiles came
         for event in due:
             self._play(event)
+        if self._ui_changed:   # the panel changed the state: the terrain is drawn again
+            self._ui_changed = False
+            self._touch()
         if self._stop_reason is not None:
             return
         self._frame_boundary()
@@ -66,6 +71,8 @@ class LoopMixin:
                 self._touch()
         if self.continuous or self.dirty:
             self._draw()
+        elif self.panel.visible and self.ui.pending and self.frame_tex is not None:
+            self._present()   # the panel alone (hover, a widget's input): the picture stays
 
     def _tiles_arrived(self) -> bool:
         loader = getattr(getattr(self, "pipeline", None), "loader", None)
@@ -135,6 +142,8 @@ class LoopMixin:
                     self.frame_tex.release()
                 if self._overlay_tex is not None:
                     self._overlay_tex.release()
+                if getattr(self, "ui", None) is not None:
+                    self.ui.release()
                 self.present_vao.release()
                 self.present.release()
                 self.pipeline.release()

@@ -8,10 +8,12 @@ first frame (for on-demand mode, where frames stop while nothing changes)::
      {"frame": 3, "key": "Shift+O"},                    # with modifiers: Shift, Ctrl, Alt
      {"frame": 4, "drag": [40, -10], "button": "left"}, # press, move by (dx, dy) px, release
      {"frame": 5, "scroll": 2, "at": [160, 90]},        # wheel (+ towards), at a pixel
+     {"frame": 6, "click": [600, 40]},                  # press + release at a pixel (the panel)
      {"time": 1.5, "key": "Escape"}]
 
 ``at`` is the cursor's pixel (x right, y down; default the window's centre); ``button`` is
-left (orbit), right (pan) or middle.  A malformed script is a ``UsageError`` naming the event.
+left (orbit), right (pan) or middle.  Over the panel (Tab) clicks, drags and wheel turns go to
+its widgets, not the camera.  A malformed script is a ``UsageError`` naming the event.
 """
 
 from __future__ import annotations
@@ -23,12 +25,12 @@ from shaderkit.errors import UsageError
 
 BUTTONS = ("left", "right", "middle")
 MODIFIERS = ("shift", "ctrl", "alt")
-_KINDS = ("key", "drag", "scroll")
+_KINDS = ("key", "drag", "scroll", "click")
 
 
 @dataclass(frozen=True)
 class ScriptEvent:
-    kind: str                      # "key", "drag" or "scroll"
+    kind: str                      # "key", "drag", "scroll" or "click"
     frame: int | None = None       # fire before this frame is drawn ...
     time: float | None = None      # ... or once this many seconds have passed
     key: str = ""                  # "O", "F5", "Escape", "Left", ... (keys.KEY_NAMES)
@@ -111,6 +113,11 @@ def parse_script(data, known_keys) -> list[ScriptEvent]:
         elif kind == "drag":
             events.append(ScriptEvent("drag", frame, time, delta=_pair(item["drag"], f"{where}: drag"),
                                       button=button, at=at))
+        elif kind == "click":
+            if at is not None:
+                raise UsageError(f"{where}: a click names its pixel: {{\"click\": [x, y]}}, no 'at'")
+            events.append(ScriptEvent("click", frame, time, button=button,
+                                      at=_pair(item["click"], f"{where}: click")))
         else:
             events.append(ScriptEvent("scroll", frame, time, delta=(0.0, _number(item["scroll"], where)),
                                       at=at))

@@ -113,8 +113,8 @@ ROWS = (Row("time", "time of day"), Row("day", "date"), Row("ssao", "AO"), Row("
 
 
 class Panel:
-    """The parameter panel: Up/Down picks a row, Left/Right changes its value (keys only while
-    the panel is shown; Tab shows and hides it)."""
+    """The parameter panel's keyboard rows: Up/Down picks a row, Left/Right changes its value
+    (keys only while the panel is shown; Tab shows and hides it; ``panel_ui`` draws it)."""
 
     def __init__(self, state: ViewState):
         self.state = state
@@ -141,21 +141,3 @@ class Panel:
             s.quality = values[min(max(i + step, 0), len(values) - 1)]
         elif name == "overlay":
             s.cycle_overlay(step)
-
-    def value(self, name: str) -> str:
-        s = self.state
-        if name == "time":
-            return s.time_label() if s.day is None else f"{s.minutes // 60:02d}:{s.minutes % 60:02d}"
-        if name == "day":
-            return "-" if s.day is None else s.day.isoformat()
-        if name in GROUPS:
-            return getattr(s, name) or "off"
-        if name == "quality":
-            return f"{s.quality:g}"
-        return f"{s.overlay_name} ({s.overlay})"
-
-    def lines(self) -> list[str]:
-        out = ["parameters (Up/Down row, Left/Right value, Tab close)"]
-        for row in ROWS:
-            out.append(f"  {row.label:<13}< {self.value(row.name)} >")
-        return out

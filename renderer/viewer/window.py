@@ -1,6 +1,7 @@
 """The viewer's window and the GL objects on it: the glfw window (GL 3.3 core, EGL where the
 driver offers it), the moderngl context, pipeline and program cache on it, the present program,
-and glfw's key / mouse callbacks translated into the viewer's own input calls (``inputs.py``).
+the imgui panel (``panel_ui``), and glfw's key / mouse / character callbacks translated into
+the viewer's own input calls (``inputs.py``).
 """
 
 from __future__ import annotations
@@ -43,6 +44,13 @@ def _wake() -> None:
         pass
 
 
+def _held(mods: int) -> tuple:
+    import glfw
+
+    return tuple(m for m, bit in (("shift", glfw.MOD_SHIFT), ("ctrl", glfw.MOD_CONTROL), ("alt", glfw.MOD_ALT))
+                 if mods & bit)
+
+
 class WindowMixin:
     """Opens the window and the GL objects; the callbacks call ``key`` / ``press`` / ``cursor`` /
     ``release`` / ``scroll`` / ``_touch`` / ``_quit`` of ``inputs.InputMixin``."""
@@ -79,6 +87,7 @@ class WindowMixin:
         glfw.set_mouse_button_callback(window, self._glfw_button)
         glfw.set_cursor_pos_callback(window, self._glfw_cursor)
         glfw.set_scroll_callback(window, self._glfw_scroll)
+        glfw.set_char_callback(window, self._glfw_char)
         glfw.set_framebuffer_size_callback(window, lambda *_: self._touch())
         glfw.set_window_refresh_callback(window, lambda *_: self._touch())
         glfw.set_window_close_callback(window, lambda *_: self._quit("window closed"))
@@ -104,6 +113,17 @@ class WindowMixin:
         self.present = ctx.program(vertex_shader=_PRESENT_VS, fragment_shader=_PRESENT_FS)
         self.present_vao = ctx.vertex_array(self.present, [])
         self.frame_tex = None
+        # importing imgui_bundle points PYGLFW_LIBRARY at its own libglfw: ours is loaded already,
+        # and child processes keep it too
+        saved = os.environ.get("PYGLFW_LIBRARY")
+        from .panel_ui import PanelUI
+
+        if saved is None:
+            os.environ.pop("PYGLFW_LIBRARY", None)
+        else:
+            os.environ["PYGLFW_LIBRARY"] = saved
+
+        self.ui = PanelUI(ctx, self.state, self.panel)
 
     def _key_name(self, key: int):
         import glfw
@@ -122,14 +142,19 @@ class WindowMixin:
     def _glfw_key(self, window, key, scancode, action, mods):
         import glfw
 
-        if action not in (glfw.PRESS, glfw.REPEAT):
-            return
         name = self._key_name(key)
         if name is None:
             return
-        held = tuple(m for m, bit in (("shift", glfw.MOD_SHIFT), ("ctrl", glfw.MOD_CONTROL),
-                                      ("alt", glfw.MOD_ALT)) if mods & bit)
+        held = _held(mods)
+        if self.panel.visible and name != "Tab":   # imgui sees presses and releases (ctrl+click on
+            self.ui.key(name, action != glfw.RELEASE, held)   # a slider types a value); Tab is ours
+        if action not in (glfw.PRESS, glfw.REPEAT) or self.ui.wants_keyboard:
+            return
         self.key(name, held)
+
+    def _glfw_char(self, window, codepoint):
+        if self.panel.visible:
+            self.ui.char(codepoint)
 
     def _window_to_pixels(self, x: float, y: float) -> tuple[float, float]:
         import glfw
@@ -146,10 +171,12 @@ class WindowMixin:
         if button not in names:
             return
         x, y = self._window_to_pixels(*glfw.get_cursor_pos(window))
+        if self.panel.visible:   # ctrl+click on a slider: type a value
+            self.ui.modifiers(_held(mods))
         if action == glfw.PRESS:
             self.press(names[button], x, y)
         elif action == glfw.RELEASE:
-            self.release()
+            self.release(names[button])
 
     def _glfw_cursor(self, window, x, y):
         self.cursor(*self._window_to_pixels(x, y))
