@@ -81,14 +81,15 @@ def dem_server(austria_dem_path, tmp_path):
         server.stop()
 
 
-def render_request(gl_context, request):
+def render_request(gl_context, request, **changes):
     """``Pipeline.render`` of a ``SceneRequest`` as ``cli.py render`` draws it (no attribution
-    text): (the frame, the settings built for it)."""
+    text), with ``changes`` to the settings built for it: (the frame, the settings drawn)."""
     from shaderkit.renderer.gpu.pipeline import Pipeline
     from shaderkit.renderer.render import build_scene
     from shaderkit.renderer.scene.settings import RenderSettings
 
     source, _, camera, settings = build_scene(RenderSettings(), request, log=lambda message: None)
+    settings = settings.replace(**changes) if changes else settings
     pipeline = Pipeline(gl_context, source)
     try:
         frame = pipeline.render(camera, settings)

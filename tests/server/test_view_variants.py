@@ -202,11 +202,13 @@ async def test_view_draws_the_urls_overlay_as_render_url_does(austria_dem_path, 
 @pytest.mark.slow
 async def test_view_falls_back_where_the_manifest_lists_no_variant(used_server, browser):
     page = await browser.new_page()
-    # curtain mode 7: no CURTAIN_MODE value (not in the manifest); SSAO: a pass the page lacks
-    query = _query({"curtain_settings": (7.0, 0.0, 150.0, 0.0), "ssao_enabled": 1, "overlay_mode": 101})
+    # curtain mode 7: no CURTAIN_MODE value (not in the manifest); the shadow map thumbnails: a
+    # pass the page lacks (SSAO and shadows it draws: test_view_effects.py)
+    query = _query({"curtain_settings": (7.0, 0.0, 150.0, 0.0), "overlay_shadowmaps_enabled": 1,
+                    "overlay_mode": 101})
     console = await load_view(page, used_server + "/view?" + query)
     drawn = await _drawn(page)
-    assert drawn["ignored"] == ["ssao_enabled", "curtain_settings"], drawn
+    assert drawn["ignored"] == ["overlay_shadowmaps_enabled", "curtain_settings"], drawn
     assert drawn["axes"]["CURTAIN_MODE"] == 1 and drawn["axes"]["OVERLAY_MODE"] == 101, drawn
     assert any("not drawn here" in line and "CURTAIN_MODE=7" in line for line in console), console
     assert not [line for line in console if line.startswith(("error", "pageerror"))], console

@@ -25,7 +25,13 @@
 // (urlstate.js AXIS_FIELDS); each program's variant is looked up in the manifest (variants.js
 // variantFor), compiled on first use and kept by program hash, so switching back costs nothing.
 // A variant the manifest does not list falls back, axis by axis, to the default (a console note,
-// the field listed in urlState.ignored); so do the passes the page does not draw (SSAO, shadows).
+// the field listed in urlState.ignored); so do the passes the page does not draw (the shadow map
+// thumbnails). SSAO and shadows: the config's ssao_enabled / ssao_kernel / csm_enabled and the
+// fragment's #ssao=SET / #shadows=SET pick the named sets (effects.js; their passes in ssao.js,
+// shadows.js, cascades.js).
+// The fragment's #pipeline=forward (a page setting: the original's config has no such field)
+// asks for the FORWARD_SHADING variants, drawn as render.js's forward frame where served and
+// allowed (else deferred, "#pipeline" listed in urlState.ignored).
 //
 // Hot reload: /events (Server-Sent Events) -> manifest.json -> only the programs whose identity
 // (the variant's `program` hash) changed are compiled; all of a revision's good programs are
@@ -39,6 +45,7 @@ import { children, decodeHeights, selectTiles, tileBounds, tileKey } from "./til
 import { AXIS_FIELDS, PASS_FIELDS, configFromBuffer, decodeConfig, decodeDate, encodeConfig, lightDirection,
   normalizeAxes, suncalcAngles } from "./urlstate.js";
 import { MATRIX_FORMAT, defaultVariant, stageSource, variantFor } from "./variants.js";
+import { EFFECT_PROGRAMS, dropEffect, effectPrograms, frameEffects, manifestProgram } from "./effects.js";
 
 const TARGET = "es300";
 const PROGRAMS = ["atmosphere_bg", "tile", "compose"];
@@ -47,7 +54,12 @@ const TIMED_FRAMES = 5;          // frames timed (draw + renderer.sync(): the GP
 const URL_THROTTLE_MS = 250;
 const OVERLAY_ORDER = [0, 1, 2, 3, 4, 5, 100, 101, 102, 103];   // scene/settings.py OVERLAYS (O, Shift+O)
 // the axes given up first when the manifest lacks a variant (the overlay last)
-const FALLBACK_ORDER = ["CURTAIN_MODE", "HEIGHT_LINES", "NORMAL_MODE", "OVERLAY_POSTSHADING", "OVERLAY_MODE"];
+const FALLBACK_ORDER = ["FORWARD_SHADING", "CURTAIN_MODE", "HEIGHT_LINES", "NORMAL_MODE", "OVERLAY_POSTSHADING",
+  "OVERLAY_MODE"];
+// page settings that pick an axis (the fragment: #pipeline=forward, the report's comparison; not a
+// field of the original's config): axis -> [setting, value -> axis value]
+const PAGE_AXES = { FORWARD_SHADING: ["pipeline", (v) => ({ deferred: 0, forward: 1 })[v]] };
+const forwardDrawn = (variant) => /(^|,)FORWARD_SHADING=1(,|$)/.test(variant || "");
 
 const body = document.body;
 const canvas = document.getElementById("view");
@@ -70,6 +82,7 @@ const exposed = window.shaderkitView = {
   meanColour: () => renderer.meanColour(),
   ortho: { pattern: null, loaded: 0, missing: 0, failed: 0 },
   albedoKinds: () => renderer.albedoKinds(),
+  effects: () => renderer.effects.summary(),   // the SSAO targets, heightmap, cascades that exist now
   axes: {}, programs: {},
   setOverlay: (mode) => setOverlay(mode),
   // benchmarks: n more draws of the last frame's camera and tiles, each draw + sync in ms
@@ -83,6 +96,31 @@ const exposed = window.shaderkitView = {
       out.push(performance.now() - t0);
     }
     return out;
+  },
+  // benchmarks (bench pipeline --browser): n draws as timeFrames, each with its stages
+  // ({stage: ms}, each ended by a 1-pixel read-back of its target: render.js mark) and total
+  timeStages: (n) => {
+    if (!lastFrame) return [];
+    const out = [];
+    renderer.sync();                   // a frame still drawing (requestFrame) is not the first stage's
+    for (let i = 0; i < n; i++) {
+      renderer.profile = {};
+      const t0 = performance.now();
+      renderer.draw(lastFrame.cam, lastFrame.drawable);
+      renderer.sync();
+      out.push({ total: performance.now() - t0, stages: renderer.profile });
+    }
+    renderer.profile = null;
+    return out;
+  },
+  // the pipeline drawn from now on ("forward" | "deferred"), as #pipeline= does; resolves to
+  // the one drawn (a view the forward variants cannot draw stays deferred, as render's does)
+  setPipeline: (mode) => setPageAxis("FORWARD_SHADING", mode),
+  setPhong: async (on) => {            // config's phong_enabled (flat: the report's "no shading")
+    uboBase = { ...uboBase, phong_enabled: on ? 1 : 0 };
+    await schedule(true);
+    requestFrame();
+    return uboBase.phong_enabled;
   },
 };
 
@@ -103,6 +141,7 @@ let wanted = {};                      // axis -> value the URL / the O key asks 
 let urlConfig = null;                 // the URL's config fields (doubles as given), or null
 let configText = null;                // the config the page wrote (after O), else the URL's stays
 let uboBase = {};                     // shared_config overrides but the variant fields (config, date)
+let effects = frameEffects(null);     // the AO / shadow sets wanted (effects.js)
 let shaderErrors = "", buildErrors = "";
 let timing = null;                    // {revision, samples: [ms]} while frames are timed
 
@@ -201,7 +240,7 @@ function logFields(logs, link, extra = "") {   // {logs} per stage, or one progr
 }
 
 async function reportCompile(name, variant, result, rev) {
-  return post({ revision: rev, program: name, variant, ...logFields(result.logs, result.link) });
+  return post({ revision: rev, program: manifestProgram(name), variant, ...logFields(result.logs, result.link) });
 }
 
 let syncing = false, syncAgain = false, syncFetch = false;
@@ -233,13 +272,16 @@ function resolveFrame(doc, want) {
   for (;;) {
     const norm = normalizeAxes(values), rows = {};
     let lacking = null;
-    for (const name of PROGRAMS) {
-      const entry = doc.programs && doc.programs[name];
-      if (!entry) throw new Error(`the manifest has no program ${name}`);
-      rows[name] = variantFor(doc, entry, TARGET, norm);
-      if (!rows[name]) { lacking = name; break; }
+    const slots = [...PROGRAMS.map((name) => ({ name, program: name, axes: {} })), ...effectPrograms(norm)];
+    for (const { name, program, axes: pass } of slots) {
+      const entry = doc.programs && doc.programs[program];
+      if (!entry) throw new Error(`the manifest has no program ${program}`);
+      rows[name] = variantFor(doc, entry, TARGET, { ...norm, ...pass });
+      if (!rows[name]) { lacking = program; break; }
     }
     if (!lacking) return { values, rows, dropped };
+    const effect = dropEffect(values, lacking, doc.programs[lacking].axes || {}, effects);   // a pass first
+    if (effect) { dropped.push(effect); continue; }
     const axes = doc.programs[lacking].axes || {};
     const axis = FALLBACK_ORDER.find((a) => a in axes && a in values && values[a] !== axes[a].default);
     if (axis === undefined) {         // not even its default listed: the first one (defaultVariant)
@@ -257,7 +299,7 @@ function resolveFrame(doc, want) {
 
 function servedPrograms(doc) {        // every program hash doc lists for the page's programs
   const out = new Set();
-  for (const name of PROGRAMS) {
+  for (const name of [...PROGRAMS, ...EFFECT_PROGRAMS]) {
     const entry = doc.programs && doc.programs[name];
     if (!entry) continue;
     if (doc.format === MATRIX_FORMAT) {
@@ -287,7 +329,8 @@ async function syncPrograms(reuse = false) {
   }
   const frameSel = resolveFrame(doc, wanted);     // either manifest format (variants.js)
   const sameRevision = doc.revision === revision && doc.epoch === epoch;
-  if (sameRevision && PROGRAMS.every((n) => installed[n] && installed[n].hash === frameSel.rows[n].program)) {
+  const names = Object.keys(frameSel.rows);      // PROGRAMS and the effects' passes (effects.js)
+  if (sameRevision && names.every((n) => installed[n] && installed[n].hash === frameSel.rows[n].program)) {
     noteVariants(frameSel);
     showErrors();
     return false;
@@ -295,7 +338,7 @@ async function syncPrograms(reuse = false) {
   lastDoc = doc;
   const newEpoch = doc.epoch !== epoch;
   const compiled = [];
-  for (const name of PROGRAMS) {
+  for (const name of names) {
     const target = frameSel.rows[name];
     const variant = target.variant;
     if (installed[name] && installed[name].hash === target.program) continue;   // same identity: kept
@@ -319,6 +362,7 @@ async function syncPrograms(reuse = false) {
     use(c.name, c.result.program);
     installed[c.name] = { hash: c.hash, variant: c.variant, logs: c.result.logs, link: "", revision: doc.revision };
   }
+  renderer.forward = forwardDrawn(installed.tile && installed.tile.variant);   // the frame its programs draw
   const served = servedPrograms(doc), drawn = new Set(Object.values(installed).map((i) => i.hash));
   for (const [hash, { program }] of linked) {
     if (!served.has(hash) && !drawn.has(hash)) { renderer.gl.deleteProgram(program); linked.delete(hash); }
@@ -644,11 +688,15 @@ async function applyUrlState() {
     const config = await decodeConfig(configText);
     urlConfig = await decodeConfig(configText, false);
     wanted = Object.fromEntries(Object.entries(AXIS_FIELDS).map(([axis, [, get]]) => [axis, get(config)]));
-    state.passes = PASS_FIELDS.filter((name) => config[name] !== 0);
     overrides = { ...config };
     for (const name of PASS_FIELDS) delete overrides[name];
     state.config = config;
   }
+  effects = frameEffects(state.config || null, { ssao: pageParam("ssao"), shadows: pageParam("shadows"),
+                                                 shadowmap: pageParam("shadowmap") });
+  wanted = { ...wanted, ...effects.axes };
+  state.passes = effects.ignored;       // passes asked for that the page does not draw
+  state.effects = effects.sets;
   if (dateText !== null) {
     const { utcMs, zone } = decodeDate(dateText);
     const [lat, lon] = worldToLatLonAlt(view.position);
@@ -656,6 +704,12 @@ async function applyUrlState() {
     const dir = lightDirection(azimuth, zenith);
     overrides.sun_light_dir = [...dir, 0];
     state.sun = { utc: new Date(utcMs).toISOString(), zone, azimuth, zenith, dir, lat, lon };
+  }
+  for (const [axis, [setting, toAxis]] of Object.entries(PAGE_AXES)) {
+    const raw = pageParam(setting);
+    if (raw === null) continue;
+    if (toAxis(raw) === undefined) throw new Error(`URL #${setting}=${raw}: unknown value`);
+    wanted[axis] = toAxis(raw);
   }
   uboBase = overrides;
   state.ignored = state.passes ? [...state.passes] : [];
@@ -668,22 +722,40 @@ let noted = "";
 function noteVariants(frameSel) {
   const state = exposed.urlState;
   exposed.axes = normalizeAxes(frameSel.values);
-  const fields = frameSel.dropped.map((axis) => AXIS_FIELDS[axis][0]);
+  renderer.effects.configure(exposed.axes, effects,                   // the passes of these variants
+                             configFromBuffer(sharedConfig(uboBase)).sun_light_dir);
+  const fields = frameSel.dropped.map((axis) => (axis in PAGE_AXES ? `#${PAGE_AXES[axis][0]}` : AXIS_FIELDS[axis] ? AXIS_FIELDS[axis][0] : axis));
   state.ignored = [...(state.passes || []), ...fields];
   const v = frameSel.values;
   const curtain = (uboBase.curtain_settings || [1, 0, 150, 0]).slice();
   curtain[0] = v.CURTAIN_MODE;
   renderer.upload("shared_config", sharedConfig({ ...uboBase, overlay_mode: v.OVERLAY_MODE,
     overlay_postshading_enabled: v.OVERLAY_POSTSHADING, normal_mode: v.NORMAL_MODE,
-    height_lines_enabled: v.HEIGHT_LINES ? 1 : 0, curtain_settings: curtain }));
+    height_lines_enabled: v.HEIGHT_LINES ? 1 : 0, curtain_settings: curtain,
+    ssao_enabled: v.SSAO_ENABLED === 1 ? 1 : 0, csm_enabled: v.CSM_ENABLED === 1 ? 1 : 0,   // the passes drawn
+    ...(v.SSAO_ENABLED === 1 ? { ssao_kernel: v.SSAO_KERNEL_SIZE || 32 } : {}) }));
   const text = state.ignored.join(", ");
   if (text && text !== noted) {
-    const lacking = frameSel.dropped.map((axis) => `${axis}=${wanted[axis]}`);
+    const lacking = frameSel.dropped.map((axis) => (axis in wanted ? `${axis}=${wanted[axis]}` : axis));
     console.info("view: URL config fields not drawn here:", text,
                  lacking.length ? `(the manifest lists no variant with ${lacking.join(", ")}: drawn at the default)` : "",
-                 (state.passes || []).length ? "(SSAO / shadow passes: not in this page)" : "");
+                 (state.passes || []).length ? "(shadow map thumbnails: not in this page)" : "");
   }
   noted = text;
+}
+
+// a page setting's axis (PAGE_AXES) from now on; the fragment says so; resolves to the axis drawn
+async function setPageAxis(axis, value) {
+  const [setting, toAxis] = PAGE_AXES[axis];
+  const v = toAxis(value);
+  if (v === undefined) throw new Error(`#${setting}=${value}: unknown value`);
+  wanted = { ...wanted, [axis]: v };
+  const hash = new URLSearchParams(location.hash.slice(1));
+  hash.set(setting, value);
+  history.replaceState(history.state, "", location.pathname + location.search + "#" + hash.toString());
+  await schedule(true);
+  requestFrame();
+  return exposed.axes[axis];
 }
 
 // the overlay (OVERLAY_MODE) drawn from now on; the address bar's config says so

@@ -3,21 +3,33 @@
 //   UBOs at binding points 0/1/2 (shared_config, camera_config, shadow_config; std140 as in
 //   renderer/scene/ubo_blocks.py) -> atmosphere_bg into the 1 x H sky target -> the tiles into
 //   the G-buffer (RGBA8 albedo, RGBA32F position, RG16UI normal, R32UI distance code, depth)
+//   -> [effects.js: shadow cascades, SSAO passes, the ray-marched shadows' heightmap]
 //   -> compose onto the canvas.
+// The forward frame (`forward` set: the tile and compose programs are FORWARD_SHADING 1
+// variants, pipeline.py _finish_forward): the sky target -> compose's sky-only variant into an
+// RGBA8 target with the G-buffer's depth -> the tiles front to back, shaded as drawn (they read
+// the sky at texin_atmosphere, unit 3) -> blitted onto the canvas (the canvas has no depth).
+// Stages (`profile` set: each stage ends in a 1-pixel read-back of its target, so it is timed
+// done; pipeline.py's names): atmosphere, geometry, compose (deferred); atmosphere, background,
+// geometry, present (forward).
 //
 // Texture units as the desktop renderer: tile pass height_texture 0 (R16UI, NEAREST; RG16UI with
 // G = 1 over no data for a tile that has any: passes_geometry.with_nodata_channel, tiles.js),
 // ortho_texture 1 (RGBA8: the tile's ortho photo where the server has one, setOrtho: mipmapped,
 // LINEAR_MIPMAP_LINEAR / LINEAR as passes_geometry.TileTextures; else the 65 x 65 hypsometric
 // tint of its heights, LINEAR, tiles.js), v = 0 the north edge; compose texin_albedo 0, texin_position 1,
-// texin_normal 2, texin_atmosphere 3 (G-buffer NEAREST, sky LINEAR).
+// texin_normal 2, texin_atmosphere 3 (G-buffer NEAREST, sky LINEAR); where their sets are on
+// (effects.js) texin_ssao 4, shadow_map_0..3 6..9, texin_heightmap 11.
 // WebGL2 differences: the albedo target is RGBA8 (RGB8 is not colour-renderable in ES 3.0) and
 // the RGBA32F target needs EXT_color_buffer_float (without it: an error, see server/README.md).
 
 import { columnMajor } from "./camera.js";
 import { TILE_SIZE, tileBounds } from "./tiles.js";
+import { FrameEffects } from "./effects.js";
 
-export const UNIT = { texin_albedo: 0, texin_position: 1, texin_normal: 2, texin_atmosphere: 3 };
+export const UNIT = { texin_albedo: 0, texin_position: 1, texin_normal: 2, texin_atmosphere: 3,
+  texin_ssao: 4, texin_heightmap: 11,        // from here effects.js's inputs, at pipeline.py's units
+  shadow_map_0: 6, shadow_map_1: 7, shadow_map_2: 8, shadow_map_3: 9 };
 const UNIT_HEIGHT = 0, UNIT_ORTHO = 1;
 const BLOCKS = { shared_config: 0, camera_config: 1, shadow_config: 2 };
 
@@ -113,6 +125,9 @@ export class Renderer {
     gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, this.indices, gl.STATIC_DRAW);
     gl.bindVertexArray(null);
     this.screenVao = gl.createVertexArray();
+    this.forward = false;          // draw the forward frame (main.js: the variants drawn say so)
+    this.profile = null;           // {stage: ms} of the last frame while set (an object), else off
+    this.effects = new FrameEffects(this);   // SSAO / shadow passes (main.js configures them)
     this.size = null;
     this.decodeFbo = gl.createFramebuffer();
   }
@@ -170,6 +185,8 @@ export class Renderer {
     if (name === "tile") {
       gl.uniform1i(loc("height_texture"), UNIT_HEIGHT);
       gl.uniform1i(loc("ortho_texture"), UNIT_ORTHO);
+      const sky = loc("texin_atmosphere");           // the forward variant's sky
+      if (sky) gl.uniform1i(sky, UNIT.texin_atmosphere);
     } else if (name === "compose") {
       for (const [sampler, unit] of Object.entries(UNIT)) gl.uniform1i(loc(sampler), unit);
       gl.uniform1i(loc("shadow_readout"), 0);
@@ -213,6 +230,11 @@ export class Renderer {
       gl.deleteFramebuffer(this.gFbo);
       gl.deleteTexture(this.sky);
       gl.deleteFramebuffer(this.skyFbo);
+      if (this.forwardFbo) {
+        gl.deleteTexture(this.forwardColour);
+        gl.deleteFramebuffer(this.forwardFbo);
+        this.forwardFbo = null;
+      }
     }
     this.size = [w, h];
     this.g = {
@@ -274,7 +296,8 @@ export class Renderer {
     const ortho = this.texture(gl.RGBA8, n, n, gl.RGBA, gl.UNSIGNED_BYTE, gl.LINEAR);
     gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RGBA, gl.UNSIGNED_BYTE, decoded.albedo);
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
-    this.tiles.set(key, { heights, ortho, nodata: !!decoded.nodata, albedo: "tint" });
+    // raw: the heights again on the CPU, for the ray-marched shadows' heightmap (shadows.js)
+    this.tiles.set(key, { heights, ortho, nodata: !!decoded.nodata, albedo: "tint", raw: decoded.raw });
   }
 
   // an ImageBitmap of the tile's ortho photo (row 0 = north, as the tint) becomes its albedo:
@@ -361,38 +384,36 @@ export class Renderer {
     return terrain / (w * h);
   }
 
-  // -- the frame --------------------------------------------------------------------------------
-  screen(name) {
-    const gl = this.gl;
-    gl.useProgram(this.programs[name].program);
-    gl.bindVertexArray(this.screenVao);
-    gl.drawArrays(gl.TRIANGLES, 0, 3);
+  // the forward frame's target: RGBA8 with the G-buffer's depth, made on first use per size
+  forwardTarget() {
+    const gl = this.gl, [w, h] = this.size;
+    if (this.forwardFbo) return this.forwardFbo;
+    this.forwardColour = this.texture(gl.RGBA8, w, h, gl.RGBA, gl.UNSIGNED_BYTE, gl.NEAREST);
+    this.forwardFbo = gl.createFramebuffer();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.forwardFbo);
+    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, this.forwardColour, 0);
+    gl.framebufferRenderbuffer(gl.FRAMEBUFFER, gl.DEPTH_ATTACHMENT, gl.RENDERBUFFER, this.depth);
+    const status = gl.checkFramebufferStatus(gl.FRAMEBUFFER);
+    if (status !== gl.FRAMEBUFFER_COMPLETE) throw new GLError(`the forward target is incomplete (status 0x${status.toString(16)})`);
+    return this.forwardFbo;
   }
 
-  // tiles: [{z, x, y, key}] front to back, all loaded; returns the number drawn
-  draw(camera, tiles) {
-    const gl = this.gl, [w, h] = camera.viewport;
-    this.ensureTargets(w, h);
-    this.upload("camera_config", cameraConfig(camera.cameraConfig()));
-    gl.disable(gl.BLEND);
-    gl.disable(gl.CULL_FACE);
+  // profiling: the stage that just issued its draws into `fbo` is done when one of its pixels
+  // reads back (attachment 0); its time is from the previous mark
+  mark(stage, fbo) {
+    if (!this.profile) return;
+    const gl = this.gl;
+    gl.bindFramebuffer(gl.READ_FRAMEBUFFER, fbo);
+    gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, this.syncPixel || (this.syncPixel = new Uint8Array(4)));
+    gl.bindFramebuffer(gl.READ_FRAMEBUFFER, null);
+    const now = performance.now();
+    this.profile[stage] = now - this.profileStart;
+    this.profileStart = now;
+  }
 
-    gl.disable(gl.DEPTH_TEST);                     // the sky: 1 x H
-    gl.bindFramebuffer(gl.FRAMEBUFFER, this.skyFbo);
-    gl.viewport(0, 0, 1, h);
-    this.screen("atmosphere_bg");
-
-    gl.bindFramebuffer(gl.FRAMEBUFFER, this.gFbo);   // the geometry pass
-    gl.viewport(0, 0, w, h);
-    gl.depthMask(true);
-    gl.clearBufferfv(gl.COLOR, 0, [0, 0, 0, 0]);
-    gl.clearBufferfv(gl.COLOR, 1, [0, 0, 0, -1]);    // w < 0: sky
-    gl.clearBufferuiv(gl.COLOR, 2, [0, 0, 0, 0]);
-    gl.clearBufferuiv(gl.COLOR, 3, [0, 0, 0, 0]);
-    gl.clearBufferfv(gl.DEPTH, 0, [1]);
-    gl.enable(gl.DEPTH_TEST);
-    gl.depthFunc(gl.LESS);
-    const tile = this.programs.tile;
+  // the tiles, front to back, with the installed tile program (G-buffer or shaded: its variant)
+  drawTiles(camera, tiles) {
+    const gl = this.gl, tile = this.programs.tile;
     gl.useProgram(tile.program);
     gl.bindVertexArray(this.vao);
     const boundsLoc = tile.loc("tile_bounds"), idLoc = tile.loc("tile_id");
@@ -411,19 +432,89 @@ export class Renderer {
       gl.drawElements(gl.TRIANGLE_STRIP, this.indices.length, gl.UNSIGNED_SHORT, 0);
       drawn++;
     }
+    return drawn;
+  }
+
+  // the forward frame after the sky: background, shaded tiles, onto the canvas
+  drawForward(camera, tiles) {
+    const gl = this.gl, [w, h] = camera.viewport, fbo = this.forwardTarget();
+    gl.bindFramebuffer(gl.FRAMEBUFFER, fbo);
+    gl.viewport(0, 0, w, h);
+    gl.depthMask(true);
+    gl.clearBufferfv(gl.COLOR, 0, [0, 0, 0, 1]);
+    gl.clearBufferfv(gl.DEPTH, 0, [1]);
+    gl.activeTexture(gl.TEXTURE0 + UNIT.texin_atmosphere);
+    gl.bindTexture(gl.TEXTURE_2D, this.sky);
+    this.screen("compose");                          // its sky-only variant
+    this.mark("background", fbo);
+    gl.enable(gl.DEPTH_TEST);
+    gl.depthFunc(gl.LESS);
+    const drawn = this.drawTiles(camera, tiles);
     gl.disable(gl.DEPTH_TEST);
+    this.mark("geometry", fbo);
+    gl.bindFramebuffer(gl.READ_FRAMEBUFFER, fbo);
+    gl.bindFramebuffer(gl.DRAW_FRAMEBUFFER, null);
+    gl.blitFramebuffer(0, 0, w, h, 0, 0, w, h, gl.COLOR_BUFFER_BIT, gl.NEAREST);
+    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
+    this.mark("present", null);
+    gl.bindVertexArray(null);
+    gl.activeTexture(gl.TEXTURE0 + UNIT.texin_atmosphere);
+    gl.bindTexture(gl.TEXTURE_2D, null);
+    gl.activeTexture(gl.TEXTURE0);
+    return drawn;
+  }
+
+  // -- the frame --------------------------------------------------------------------------------
+  screen(name) {
+    const gl = this.gl;
+    gl.useProgram(this.programs[name].program);
+    gl.bindVertexArray(this.screenVao);
+    gl.drawArrays(gl.TRIANGLES, 0, 3);
+  }
+
+  // tiles: [{z, x, y, key}] front to back, all loaded; returns the number drawn
+  draw(camera, tiles) {
+    const gl = this.gl, [w, h] = camera.viewport;
+    this.ensureTargets(w, h);
+    if (this.profile) { this.profile = {}; this.profileStart = performance.now(); }
+    this.upload("camera_config", cameraConfig(camera.cameraConfig()));
+    gl.disable(gl.BLEND);
+    gl.disable(gl.CULL_FACE);
+
+    gl.disable(gl.DEPTH_TEST);                     // the sky: 1 x H
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.skyFbo);
+    gl.viewport(0, 0, 1, h);
+    this.screen("atmosphere_bg");
+    this.mark("atmosphere", this.skyFbo);
+    if (this.forward) return this.drawForward(camera, tiles);
+
+    gl.bindFramebuffer(gl.FRAMEBUFFER, this.gFbo);   // the geometry pass
+    gl.viewport(0, 0, w, h);
+    gl.depthMask(true);
+    gl.clearBufferfv(gl.COLOR, 0, [0, 0, 0, 0]);
+    gl.clearBufferfv(gl.COLOR, 1, [0, 0, 0, -1]);    // w < 0: sky
+    gl.clearBufferuiv(gl.COLOR, 2, [0, 0, 0, 0]);
+    gl.clearBufferuiv(gl.COLOR, 3, [0, 0, 0, 0]);
+    gl.clearBufferfv(gl.DEPTH, 0, [1]);
+    gl.enable(gl.DEPTH_TEST);
+    gl.depthFunc(gl.LESS);
+    const drawn = this.drawTiles(camera, tiles);
+    gl.disable(gl.DEPTH_TEST);
+    this.mark("geometry", this.gFbo);
+    const effectInputs = this.effects.draw(camera, tiles);   // {texin_ssao, ...} of the passes on
 
     gl.bindFramebuffer(gl.FRAMEBUFFER, null);       // compose onto the canvas
     gl.viewport(0, 0, w, h);
     const inputs = { texin_albedo: this.g.albedo, texin_position: this.g.position,
-                     texin_normal: this.g.normal, texin_atmosphere: this.sky };
+                     texin_normal: this.g.normal, texin_atmosphere: this.sky, ...effectInputs };
     for (const [name, tex] of Object.entries(inputs)) {
       gl.activeTexture(gl.TEXTURE0 + UNIT[name]);
       gl.bindTexture(gl.TEXTURE_2D, tex);
     }
     this.screen("compose");
+    this.mark("compose", null);
     gl.bindVertexArray(null);
-    for (let unit = 0; unit < 4; unit++) {          // leave no G-buffer texture bound as input
+    for (const unit of Object.values(UNIT)) {       // leave no G-buffer texture bound as input
       gl.activeTexture(gl.TEXTURE0 + unit);
       gl.bindTexture(gl.TEXTURE_2D, null);
     }

@@ -129,8 +129,9 @@ export const AXIS_FIELDS = {
   HEIGHT_LINES: ["height_lines_enabled", (c) => (c.height_lines_enabled ? 1 : 0)],
   CURTAIN_MODE: ["curtain_settings", (c) => Math.trunc(c.curtain_settings[0])],
 };
-// the fields of passes the page does not draw (SSAO, cascaded shadow maps and their thumbnails):
-// kept at 0 in the UBO, listed in urlState.ignored when the URL sets them
+// the fields of passes (SSAO, cascaded shadow maps and their thumbnails): not taken into the UBO
+// as given; the page writes ssao_enabled as it draws (effects.js picks the sets and lists what
+// it does not draw, the cascades, in urlState.ignored)
 export const PASS_FIELDS = ["ssao_enabled", "csm_enabled", "overlay_shadowmaps_enabled"];
 // every field that picks a variant or a pass
 export const VARIANT_FIELDS = [...Object.values(AXIS_FIELDS).map(([field]) => field), ...PASS_FIELDS];
