@@ -322,11 +322,17 @@ async def test_view_hot_reloads_compose_keeps_the_last_good_program_and_reports(
         # a server restart (new epoch, same port): the page reconnects and reloads by itself
         old_epoch = await page.evaluate("() => document.body.dataset.epoch")
         port = server.port
+        assert not [line for line in console if line.startswith(("error", "pageerror"))], console
+        down = len(console)
         server.stop()
         await _wait(page, "() => window.shaderkitView.events === 'reconnecting'", 10_000, "the dropped stream")
         server = DemServer(root, austria_dem_path, tmp_path / "serve2.log", port=port)
         await _wait(page, f"() => document.body.dataset.epoch && document.body.dataset.epoch !== '{old_epoch}'",
                     30_000, "the new server life")
+        # while the server was down the browser may log its refused reconnects: nothing else
+        assert all("ERR_CONNECTION_REFUSED" in line for line in console[down:]
+                   if line.startswith(("error", "pageerror"))), console[down:]
+        del console[down:]
         _insert_before_end_of_main(compose, TINT)
         await _wait(page, f"() => window.shaderkitView.meanColour()[1] < {before[1] * 0.6}", 10_000,
                     "an edit after the restart")

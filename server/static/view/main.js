@@ -45,6 +45,7 @@ import { children, decodeHeights, selectTiles, tileBounds, tileKey } from "./til
 import { AXIS_FIELDS, PASS_FIELDS, configFromBuffer, decodeConfig, decodeDate, encodeConfig, lightDirection,
   normalizeAxes, suncalcAngles } from "./urlstate.js";
 import { MATRIX_FORMAT, defaultVariant, stageSource, variantFor } from "./variants.js";
+import { ApronBook } from "./apron.js";
 import { EFFECT_PROGRAMS, dropEffect, effectPrograms, frameEffects, manifestProgram } from "./effects.js";
 
 const TARGET = "es300";
@@ -82,6 +83,10 @@ const exposed = window.shaderkitView = {
   meanColour: () => renderer.meanColour(),
   ortho: { pattern: null, loaded: 0, missing: 0, failed: 0 },
   albedoKinds: () => renderer.albedoKinds(),
+  // the height apron: tiles drawn with it / loaded without it yet, neighbour fetches waiting
+  aprons: () => ({ made: [...renderer.tiles.values()].filter((t) => t.apron).length, waiting: aprons.waiting,
+                   fetching: neighbourPending.size }),
+  groundHeight: () => renderer.groundHeight,   // world z of the plane beyond the data, last frame
   effects: () => renderer.effects.summary(),   // the SSAO targets, heightmap, cascades that exist now
   axes: {}, programs: {},
   setOverlay: (mode) => setOverlay(mode),
@@ -116,6 +121,9 @@ const exposed = window.shaderkitView = {
   // the pipeline drawn from now on ("forward" | "deferred"), as #pipeline= does; resolves to
   // the one drawn (a view the forward variants cannot draw stays deferred, as render's does)
   setPipeline: (mode) => setPageAxis("FORWARD_SHADING", mode),
+  // the AO / shadow sets drawn from now on (names or null), as #ssao= / #shadows= do; resolves to
+  // the sets wanted ({ssao, shadows}; a URL config still wins, as at load)
+  setEffects: (ssao, shadows) => setEffects(ssao, shadows),
   setPhong: async (on) => {            // config's phong_enabled (flat: the report's "no shading")
     uboBase = { ...uboBase, phong_enabled: on ? 1 : 0 };
     await schedule(true);
@@ -130,6 +138,8 @@ const loaded = new Set();             // tile keys with textures
 const missing = new Set();            // tile keys answered 404 / 204
 const pending = new Map();            // tile key -> tile, waiting or in flight
 const orthoPending = new Map();       // tile key -> tile whose photo is waiting or in flight
+const neighbourPending = new Map();   // tile key -> a loaded tile's neighbour whose heights are asked for
+const aprons = new ApronBook();       // the loaded tiles' neighbours' heights (apron.js)
 let orthoPattern = null;              // metadata.json's ortho pattern, relative ("ortho/{z}/{x}/{y}.jpeg"), or null
 let orthoAbsent = false;              // the server answers ?absent=204 (metadata.json ortho_absent)
 let inFlight = 0, frameQueued = false, readyOnce = false;
@@ -421,29 +431,44 @@ function reportTimings(t) {
 }
 
 // -- tiles --------------------------------------------------------------------------------------
+const RETRY = "retry";
+// GET tiles/{z}/{x}/{y}.png -> its decodeHeights result, null where there is no tile (404 / 204),
+// or RETRY (503: the server's tile queue is full; the tile stays started until the timer lets
+// pump() ask again)
+async function getHeights(tile) {
+  const key = tileKey(tile);
+  const resp = await fetch(`tiles/${key}.png`);
+  if (resp.status === 404 || resp.status === 204) return null;
+  if (resp.status === 503 && (tile.retries || 0) < 20) {
+    tile.retries = (tile.retries || 0) + 1;
+    setTimeout(() => { tile.started = false; pump(); }, 500 * tile.retries);
+    return RETRY;
+  }
+  if (!resp.ok) throw new Error(`GET tiles/${key}.png answered ${resp.status}`);
+  const bitmap = await createImageBitmap(await resp.blob(),
+                                         { colorSpaceConversion: "none", premultiplyAlpha: "none" });
+  const rgba = renderer.readBitmap(bitmap);
+  const decoded = decodeHeights(rgba, bitmap.width, bitmap.height);
+  bitmap.close();
+  return decoded;
+}
+
 async function fetchTile(tile) {
   const key = tileKey(tile);
   let retry = false;
   try {
-    const resp = await fetch(`tiles/${key}.png`);
-    if (resp.status === 404 || resp.status === 204) {
+    const decoded = await getHeights(tile);
+    if (decoded === RETRY) { retry = true; return; }
+    if (decoded === null) {
       missing.add(key);
+      aprons.known(tile, null);
+      applyAprons();
       return;
     }
-    if (resp.status === 503 && (tile.retries || 0) < 20) {    // the server's tile queue is full
-      tile.retries = (tile.retries || 0) + 1;
-      retry = true;           // stays pending (started) until the timer lets pump() ask again
-      setTimeout(() => { tile.started = false; pump(); }, 500 * tile.retries);
-      return;
-    }
-    if (!resp.ok) throw new Error(`GET tiles/${key}.png answered ${resp.status}`);
-    const bitmap = await createImageBitmap(await resp.blob(),
-                                           { colorSpaceConversion: "none", premultiplyAlpha: "none" });
-    const rgba = renderer.readBitmap(bitmap);
-    const decoded = decodeHeights(rgba, bitmap.width, bitmap.height);
-    bitmap.close();
     renderer.addTile(key, decoded);
     loaded.add(key);
+    for (const t of aprons.loaded(tile, decoded)) wantNeighbour(t);
+    applyAprons();
     if (orthoPattern) orthoPending.set(key, { z: tile.z, x: tile.x, y: tile.y });
   } catch (err) {
     fail(err instanceof Error && err.message.startsWith("GET") ? err : new Error(`tile ${key}: ${err.message || err}`));
@@ -453,6 +478,40 @@ async function fetchTile(tile) {
     pump();
     requestFrame();
   }
+}
+
+// -- the height apron (apron.js): each loaded tile's same-zoom neighbours, heights only ----------
+function wantNeighbour(t) {
+  const key = tileKey(t);
+  if (pending.has(key) || neighbourPending.has(key) || loaded.has(key)) return;   // on its way, or known
+  if (outside(t) || isMissing(t)) { aprons.known(t, null); return; }
+  neighbourPending.set(key, { z: t.z, x: t.x, y: t.y });
+}
+
+async function fetchNeighbour(tile) {
+  const key = tileKey(tile);
+  let retry = false;
+  try {
+    const decoded = await getHeights(tile);
+    if (decoded === RETRY) { retry = true; return; }
+    if (decoded === null) missing.add(key);
+    aprons.known(tile, decoded && decoded.raw);
+  } catch (err) {           // that side of the apron is extrapolated, as for a missing neighbour
+    console.warn(`view: neighbour heights ${key}: ${err.message || err} (the edge is extrapolated)`);
+    aprons.known(tile, null);
+  } finally {
+    if (!retry) {
+      neighbourPending.delete(key);
+      applyAprons();
+    }
+    inFlight--;
+    pump();
+    requestFrame();
+  }
+}
+
+function applyAprons() {
+  for (const { key, texels, flags } of aprons.take()) renderer.setApron(key, texels, flags);
 }
 
 // the tile's ortho photo (same TMS ids): decoded and uploaded as its albedo; 404 = none
@@ -489,8 +548,8 @@ async function fetchOrtho(tile) {
   }
 }
 
-function pump() {           // height tiles first, then photos; at most MAX_FETCHES in flight
-  for (const [queue, start] of [[pending, fetchTile], [orthoPending, fetchOrtho]]) {
+function pump() {           // height tiles first, their neighbours, then photos; at most MAX_FETCHES in flight
+  for (const [queue, start] of [[pending, fetchTile], [neighbourPending, fetchNeighbour], [orthoPending, fetchOrtho]]) {
     for (const [, tile] of queue) {
       if (inFlight >= MAX_FETCHES) return;
       if (tile.started) continue;
@@ -563,7 +622,8 @@ function frame() {
     if (error !== renderer.gl.NO_ERROR) throw new Error(`WebGL error 0x${error.toString(16)} after the frame`);
     // ready: nothing left to fetch, so every selected tile that exists was drawn (and the next
     // selection, with what this one loaded, refines nothing further)
-    if (wanted.length === 0 && pending.size === 0 && orthoPending.size === 0 && !fatal) {
+    if (wanted.length === 0 && pending.size === 0 && orthoPending.size === 0 && neighbourPending.size === 0 &&
+        aprons.waiting === 0 && !fatal) {
       const again = selectTiles(cam, { quality, maxZoom, maxTiles: 512, canRefine }).filter((t) => !outside(t));
       if (again.length === selected.length && again.every((t, i) => tileKey(t) === selected[i].key)) {
         readyOnce = true;
@@ -756,6 +816,23 @@ async function setPageAxis(axis, value) {
   await schedule(true);
   requestFrame();
   return exposed.axes[axis];
+}
+
+async function setEffects(ssao, shadows) {
+  const next = frameEffects(exposed.urlState.config || null, { ssao, shadows, shadowmap: pageParam("shadowmap") });
+  for (const axis of Object.keys(effects.axes)) delete wanted[axis];   // back to the defaults first
+  effects = next;
+  wanted = { ...wanted, ...effects.axes };
+  exposed.urlState.passes = effects.ignored;
+  exposed.urlState.effects = effects.sets;
+  const hash = new URLSearchParams(location.hash.slice(1));
+  for (const [name, value] of [["ssao", ssao], ["shadows", shadows]]) {
+    if (value) hash.set(name, value); else hash.delete(name);
+  }
+  history.replaceState(history.state, "", location.pathname + location.search + (hash.toString() ? "#" + hash : ""));
+  await schedule(true);
+  requestFrame();
+  return effects.sets;
 }
 
 // the overlay (OVERLAY_MODE) drawn from now on; the address bar's config says so

@@ -24,7 +24,7 @@
 // the RGBA32F target needs EXT_color_buffer_float (without it: an error, see server/README.md).
 
 import { columnMajor } from "./camera.js";
-import { TILE_SIZE, tileBounds } from "./tiles.js";
+import { APRON_SIZE, TILE_SIZE, groundHeight, groundSamples, tileBounds } from "./tiles.js";
 import { FrameEffects } from "./effects.js";
 
 export const UNIT = { texin_albedo: 0, texin_position: 1, texin_normal: 2, texin_atmosphere: 3,
@@ -280,24 +280,48 @@ export class Renderer {
     return rgba;
   }
 
-  addTile(key, decoded) {
-    const gl = this.gl, n = TILE_SIZE;
+  // the height texture of n x n raw heights (n: 65, or 67 with the apron) and no-data flags (or null)
+  heightTexture(raw, flags, n) {
+    const gl = this.gl;
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
     let heights;
-    if (decoded.nodata) {    // RG16UI, G = 1 over no data: tile_geometry.glsl's cut (ES: a discard)
+    if (flags) {             // RG16UI, G = 1 over no data: tile_geometry.glsl's cut (ES: a discard)
       const rg = new Uint16Array(n * n * 2);
-      for (let i = 0; i < n * n; i++) { rg[2 * i] = decoded.raw[i]; rg[2 * i + 1] = decoded.nodata[i]; }
+      for (let i = 0; i < n * n; i++) { rg[2 * i] = raw[i]; rg[2 * i + 1] = flags[i]; }
       heights = this.texture(gl.RG16UI, n, n, gl.RG_INTEGER, gl.UNSIGNED_SHORT, gl.NEAREST);
       gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RG_INTEGER, gl.UNSIGNED_SHORT, rg);
     } else {                 // all valid: R16UI (G reads 0 = valid)
       heights = this.texture(gl.R16UI, n, n, gl.RED_INTEGER, gl.UNSIGNED_SHORT, gl.NEAREST);
-      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RED_INTEGER, gl.UNSIGNED_SHORT, decoded.raw);
+      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RED_INTEGER, gl.UNSIGNED_SHORT, raw);
     }
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
+    return heights;
+  }
+
+  addTile(key, decoded) {
+    const gl = this.gl, n = TILE_SIZE;
+    const heights = this.heightTexture(decoded.raw, decoded.nodata, n);
+    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
     const ortho = this.texture(gl.RGBA8, n, n, gl.RGBA, gl.UNSIGNED_BYTE, gl.LINEAR);
     gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RGBA, gl.UNSIGNED_BYTE, decoded.albedo);
     gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
-    // raw: the heights again on the CPU, for the ray-marched shadows' heightmap (shadows.js)
-    this.tiles.set(key, { heights, ortho, nodata: !!decoded.nodata, albedo: "tint", raw: decoded.raw });
+    const [z, x, y] = key.split("/").map(Number);
+    // raw: the heights again on the CPU, for the ray-marched shadows' heightmap (shadows.js);
+    // ground: the samples the plane beyond the data is placed by (tiles.js groundHeight)
+    this.tiles.set(key, { heights, ortho, nodata: !!decoded.nodata, albedo: "tint", raw: decoded.raw,
+                          apron: false, ground: groundSamples({ z, x, y }, decoded) });
+  }
+
+  // the tile's height texture becomes (N + 2)^2 with its neighbours' ring (apron.js); false when
+  // the tile is not loaded (any more)
+  setApron(key, texels, flags) {
+    const item = this.tiles.get(key);
+    if (!item) return false;
+    const heights = this.heightTexture(texels, flags, APRON_SIZE);
+    this.gl.deleteTexture(item.heights);
+    item.heights = heights;
+    item.apron = true;
+    return true;
   }
 
   // an ImageBitmap of the tile's ortho photo (row 0 = north, as the tint) becomes its albedo:
@@ -484,6 +508,13 @@ export class Renderer {
     gl.disable(gl.DEPTH_TEST);                     // the sky: 1 x H
     gl.bindFramebuffer(gl.FRAMEBUFFER, this.skyFbo);
     gl.viewport(0, 0, 1, h);
+    const sky = this.programs.atmosphere_bg, groundLoc = sky.loc("ground_height");
+    if (groundLoc) {                               // the plane beyond the data at the cut's height
+      gl.useProgram(sky.program);
+      const samples = tiles.map((t) => this.tiles.get(t.key)).filter(Boolean).map((item) => item.ground);
+      this.groundHeight = groundHeight(samples, camera.position[2]);
+      gl.uniform1f(groundLoc, this.groundHeight);
+    }
     this.screen("atmosphere_bg");
     this.mark("atmosphere", this.skyFbo);
     if (this.forward) return this.drawForward(camera, tiles);

@@ -17,6 +17,8 @@
 // extrapolated over no data or clamped beyond the DEM's edge (serve --dem, cli.py tiles); such a
 // tile decodes with a `nodata` mask (1 = no data) that render.js uploads as the G of an RG16UI
 // height texture (the ES tile shaders discard there); all-valid tiles have nodata = null (R16UI).
+// Below: the height apron's ring (apron.py, used by apron.js) and the ground plane's height
+// beyond the data (passes_geometry.py cut_heights / ground_height, used by render.js).
 
 import { ORIGIN_SHIFT, latitudeOfY } from "./camera.js";
 
@@ -124,4 +126,93 @@ export function decodeHeights(rgba, w, h) {
     }
   }
   return { raw, albedo, nodata: flagged ? nodata : null, range: [lo / 8, hi / 8] };
+}
+
+// -- the height apron (renderer/terrain/apron.py) ------------------------------------------------
+// A tile's normals at its borders need the neighbour's next row / column: the height texture is
+// (N + 2) x (N + 2) with a one-texel ring from the four same-zoom neighbours (TMS: north = y + 1;
+// x wraps, y does not), or where one is missing (404, outside the data) the tile's own edge
+// extrapolated (2 h[edge] - h[edge - 1], clamped to 0..65535); the corners hold the edge corner.
+export const APRON_SIZE = TILE_SIZE + 2;
+
+export function neighbourIds(t) {      // {north, south, east, west}: a tile id or null
+  const n = 2 ** t.z;
+  return {
+    north: t.y + 1 < n ? { z: t.z, x: t.x, y: t.y + 1 } : null,
+    south: t.y > 0 ? { z: t.z, x: t.x, y: t.y - 1 } : null,
+    east: n > 1 ? { z: t.z, x: (t.x + 1) % n, y: t.y } : null,
+    west: n > 1 ? { z: t.z, x: (t.x - 1 + n) % n, y: t.y } : null,
+  };
+}
+
+// raw: Uint16Array N x N (row 0 north); neighbours: {side: Uint16Array N x N | null} -> (N + 2)^2
+export function withApron(raw, neighbours) {
+  const n = TILE_SIZE, m = APRON_SIZE, out = new Uint16Array(m * m);
+  const at = (a, row, col) => a[row * n + col];
+  const extrapolate = (edge, inner) => Math.min(65535, Math.max(0, 2 * edge - inner));
+  for (let row = 0; row < n; row++) out.set(raw.subarray(row * n, row * n + n), (row + 1) * m + 1);
+  const { north, south, east, west } = neighbours;
+  for (let i = 0; i < n; i++) {
+    out[i + 1] = north ? at(north, n - 2, i) : extrapolate(at(raw, 0, i), at(raw, 1, i));
+    out[(m - 1) * m + i + 1] = south ? at(south, 1, i) : extrapolate(at(raw, n - 1, i), at(raw, n - 2, i));
+    out[(i + 1) * m + m - 1] = east ? at(east, i, 1) : extrapolate(at(raw, i, n - 1), at(raw, i, n - 2));
+    out[(i + 1) * m] = west ? at(west, i, n - 2) : extrapolate(at(raw, i, 0), at(raw, i, 1));
+  }
+  out[0] = raw[0]; out[m - 1] = raw[n - 1];
+  out[(m - 1) * m] = raw[(n - 1) * n]; out[m * m - 1] = raw[n * n - 1];
+  return out;
+}
+
+// a tile's N x N no-data flags -> (N + 2)^2, the ring taking the nearest edge sample's flag
+export function apronFlags(flags) {
+  const n = TILE_SIZE, m = APRON_SIZE, out = new Uint8Array(m * m);
+  for (let row = 0; row < m; row++) {
+    const r = Math.min(n - 1, Math.max(0, row - 1));
+    for (let col = 0; col < m; col++) out[row * m + col] = flags[r * n + Math.min(n - 1, Math.max(0, col - 1))];
+  }
+  return out;
+}
+
+// -- the ground beyond the data (passes_geometry.py cut_heights / ground_height) ----------------
+const heightScale = (y) => 1.0 / Math.cos(latitudeOfY(y) * Math.PI / 180.0);   // world z per metre
+
+// world z of a tile's valid samples beside a no-data one (4-neighbours), and its median height
+// (world z at the tile's centre row); decoded: decodeHeights' result
+export function groundSamples(t, decoded) {
+  const n = TILE_SIZE, { raw, nodata } = decoded;
+  const step = tileWidth(t.z) / (n - 1);
+  const cut = [];
+  if (nodata) {
+    for (let row = 0; row < n; row++) {
+      const y = -ORIGIN_SHIFT + ((t.y + 1) * (n - 1) - row) * step, scale = heightScale(y);
+      for (let col = 0; col < n; col++) {
+        const i = row * n + col;
+        if (nodata[i]) continue;
+        if ((row > 0 && nodata[i - n]) || (row < n - 1 && nodata[i + n]) ||
+            (col > 0 && nodata[i - 1]) || (col < n - 1 && nodata[i + 1])) cut.push(raw[i] / 8 * scale);
+      }
+    }
+  }
+  const [, ymin, , ymax] = tileBounds(t);
+  return { cut: Float64Array.from(cut), median: median(Array.from(raw, (v) => v / 8)) * heightScale(0.5 * (ymin + ymax)) };
+}
+
+function median(values) {             // numpy's: the mean of the middle two of an even count
+  const s = Float64Array.from(values).sort(), k = s.length >> 1;
+  return s.length % 2 ? s[k] : 0.5 * (s[k - 1] + s[k]);
+}
+
+// the plane's world z (atmosphere_bg.frag ground_height): the median of the drawn tiles' cut below
+// the camera (all of it if none is below), else the median of their medians, else 0; at most
+// 1 m below the camera
+export function groundHeight(samples, cameraZ) {
+  const cut = samples.flatMap((s) => Array.from(s.cut));
+  let height = 0.0;
+  if (cut.length) {
+    const below = cut.filter((h) => h < cameraZ);
+    height = median(below.length ? below : cut);
+  } else if (samples.length) {
+    height = median(samples.map((s) => s.median));
+  }
+  return Math.min(height, cameraZ - 1.0);
 }
