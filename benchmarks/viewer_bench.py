@@ -10,9 +10,12 @@
   first frame drawn after the program was swapped in (the viewer's report); continuous and
   on-demand loops; p50 / p95 / max;
 - idle CPU: the viewer's user + system CPU seconds per wall second over ``--idle-s`` with the
-  loop on demand and nothing changing, against the continuous loop.
+  loop on demand and nothing changing, against the continuous loop;
+- streamed tiles (benchmarks/viewer_streaming.py; ``--streaming``: this part alone, headless):
+  a source slowed to ``--delay`` s per fetch, blocking against streamed, cold start and a camera
+  jump; written to results/viewer_streaming.json.
 
-Needs a display: ``$DISPLAY``, else an Xvfb it starts (``apt-get install xvfb``).
+Needs a display (not ``--streaming``): ``$DISPLAY``, else an Xvfb it starts (``apt-get install xvfb``).
 """
 
 from __future__ import annotations
@@ -236,10 +239,22 @@ def main(argv=None) -> int:
     parser.add_argument("--edits", type=int, default=20, help="saves per loop mode")
     parser.add_argument("--latency-size", default="640x360")
     parser.add_argument("--idle-s", type=float, default=5.0)
+    parser.add_argument("--streaming", action="store_true",
+                        help="only the streamed-tiles figures (headless, no display needed)")
+    parser.add_argument("--streaming-size", default="320x180")
+    parser.add_argument("--delay", type=float, default=0.3, help="streaming: seconds added to each fetch")
+    parser.add_argument("--reps", type=int, default=3, help="streaming: interleaved rounds")
     args = parser.parse_args(argv)
-    if args.frames < 2 or args.edits < 1 or args.idle_s <= 0:
-        print("shaderkit bench viewer: --frames >= 2, --edits >= 1, --idle-s > 0", file=sys.stderr)
+    if args.frames < 2 or args.edits < 1 or args.idle_s <= 0 or args.reps < 1 or args.delay < 0:
+        print("shaderkit bench viewer: --frames >= 2, --edits >= 1, --idle-s > 0, --reps >= 1, --delay >= 0",
+              file=sys.stderr)
         return 2
+    from benchmarks import viewer_streaming
+
+    if args.streaming:
+        streamed = _streaming(args)
+        print(json.dumps(streamed) if args.json else viewer_streaming.render_table(streamed))
+        return 0
     display, xvfb = _xvfb()
     sizes = args.sizes.split(",")
     try:
@@ -259,8 +274,22 @@ def main(argv=None) -> int:
             xvfb.terminate()
             xvfb.wait(10)
     save_results("viewer", res)
-    print(json.dumps(res) if args.json else render_table(res))
+    streamed = _streaming(args)
+    print(json.dumps({**res, "streaming": streamed}) if args.json else
+          render_table(res) + "\n" + viewer_streaming.render_table(streamed))
     return 0
+
+
+def _streaming(args) -> dict:
+    """The streamed-tiles figures (benchmarks/viewer_streaming.py), written to viewer_streaming.json."""
+    from benchmarks import viewer_streaming
+    from shaderkit.cli.render import parse_size
+
+    with steps("viewer --streaming", 4 * args.reps + 1, "run"):
+        res = viewer_streaming.measure(parse_size(args.streaming_size), args.delay, args.reps,
+                                       "jacksboro", "jacksboro_escarpment")
+    save_results("viewer_streaming", res)
+    return res
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ from .program_cache import ProgramCache
 from .shadowing import HeightmapBuilder, cascades_needed
 from .shadows import CASCADE_PLANES, shadow_config
 from .ssao import SsaoPasses
-from .tile_choice import TileChoice, same_zoom_neighbours
+from .tile_choice import STAND_IN_WORKERS, TileChoice, same_zoom_neighbours
 from .uniforms import SHARED_CONFIG, UniformBuffers
 
 DEFAULT_MANIFEST = str(bundled_manifest())
@@ -120,7 +120,8 @@ class Pipeline(TileChoice):
         if streaming:
             from shaderkit.renderer.terrain.streaming import TileLoader
 
-            self.loader = TileLoader(source, workers=fetch_workers, capacity=max(2 * tile_cache, 64),
+            self.loader = TileLoader(source, workers=fetch_workers + STAND_IN_WORKERS,
+                                     capacity=max(2 * tile_cache, 64),
                                      neighbours=self.textures.source is not None and self.textures.apron)
 
     # -- programs ------------------------------------------------------------------------------

@@ -2,7 +2,7 @@
 loaded ancestors standing in (coarse first: a tile that would be a hole has its ancestor
 ``STAND_IN_LEVELS`` up loaded ahead of the details, without the apron), and the fall-back to the nearest stored ancestor for tile folders
 and servers that lack zooms.  A mixin of ``Pipeline`` (it reads ``source``, ``loader`` and
-``fetch_workers``)."""
+``fetch_workers``; the pipeline's loader runs ``fetch_workers + STAND_IN_WORKERS`` workers)."""
 
 from __future__ import annotations
 
@@ -17,6 +17,10 @@ from shaderkit.renderer.terrain.geo import tile_bounds
 from shaderkit.renderer.terrain.tilesource import fetch_all
 
 STAND_IN_LEVELS = 2   # streaming: a hole's ancestor this many zooms up is loaded first (0: off)
+# streaming: loader workers beyond the blocking fetch's ``fetch_workers``, for the stand-ins it
+# does not fetch, so they do not delay the details (0.3 s per fetch, 320x180, blocking 2.2-2.3 s:
+# the streamed cold start completed in 2.5 s with 0 more, 2.2 s with 1, 1.9-2.0 s with 2)
+STAND_IN_WORKERS = 2
 
 
 class TileChoice:
