@@ -9,6 +9,8 @@
     apply_revision(builds) / reload(units_by_hash, key_hashes) / reload_from_disk(paths)
         --> staged (any thread) --swap() at the frame boundary (GL thread)--> handles repointed;
         a build that fails keeps the last good program and reports the mapped error once
+    adopt_manifest(manifest) (GL thread, between frames): every key in use re-keyed, all or
+        nothing (``manifest_adoption``)
 
 GLSL 330 / ES 3.00 cannot declare a block's binding, and relinking resets it, so every new
 Program gets ``block.binding`` for each std140 block it uses, and its size is checked against
@@ -317,6 +319,14 @@ class ProgramCache:
         with self._lock:
             self._pending.append((revision, builds))
             self._pending_failures.update(failed)
+
+    def adopt_manifest(self, manifest: Manifest | str):
+        """A new manifest: keys in use still valid keep their handles (relinked only where their
+        program hash changed), the others are dropped; nothing changes unless all of them build.
+        Returns a ``manifest_adoption.AdoptReport``."""
+        from .manifest_adoption import adopt_manifest
+
+        return adopt_manifest(self, load_manifest(manifest) if isinstance(manifest, str) else manifest)
 
     def swap(self) -> ReloadReport:
         """Apply staged revisions (GL thread, between frames).  Never raises for shader errors."""

@@ -18,7 +18,7 @@ SIGTERM (and closing the window) quit cleanly too; SIGUSR1 saves a screenshot as
 
 The ``Viewer`` is the view's state (set up here) with one mixin per job: ``window`` (the glfw
 window and GL objects), ``inputs`` (mouse, hotkeys, scripted events), ``reloading`` (shader
-edits), ``frame`` (drawing and presenting), ``exports`` (screenshots, URL state, report) and
+edits), ``manifest_live`` (programs.toml edits), ``frame`` (drawing and presenting), ``exports`` (screenshots, URL state, report) and
 ``loop`` (the loop, signals, shut-down).
 """
 
@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import os
 import re
 import sys
 import time
@@ -43,9 +44,10 @@ from .exports import ExportMixin
 from .frame import FrameMixin
 from .inputs import InputMixin
 from .loop import LoopMixin
+from .manifest_live import ManifestMixin
 from .reloading import ReloadMixin
 from .script import ScriptPlayer
-from .state import Panel, ViewState, strip_effects
+from .state import Panel, ViewState
 from .window import KEY_NAMES, WindowMixin
 
 LOG = logging.getLogger("shaderkit.renderer.viewer")
@@ -77,7 +79,7 @@ class _Quit(Exception):
     pass
 
 
-class Viewer(WindowMixin, InputMixin, ReloadMixin, FrameMixin, ExportMixin, LoopMixin):
+class Viewer(WindowMixin, InputMixin, ReloadMixin, ManifestMixin, FrameMixin, ExportMixin, LoopMixin):
     """The view's state: scene, camera controller, panel, presets, loop flags and the notes."""
 
     def __init__(self, settings: RenderSettings, request: SceneRequest, options: ViewerOptions,
@@ -87,7 +89,6 @@ class Viewer(WindowMixin, InputMixin, ReloadMixin, FrameMixin, ExportMixin, Loop
         self.request = SceneRequest(**{**request.__dict__, "size": options.size})
         self.source, self.preset_name, camera, settings = build_scene(settings, self.request, log=log)
         self.zone = self.request.tz or PRESET_ZONES.get(self.preset_name, DEFAULT_ZONE)
-        self.base = strip_effects(settings)
         effects = options.effects
         overlay = settings.overlay if options.overlay is None else options.overlay
         self.state = ViewState(overlay=overlay, quality=settings.quality, zone=self.zone,
@@ -99,7 +100,13 @@ class Viewer(WindowMixin, InputMixin, ReloadMixin, FrameMixin, ExportMixin, Loop
 
             aware = re.search(r"(Z|[+-]\d\d:?\d\d)$", date_text.strip())
             self.state.set_when(parse_time(date_text.strip(), None if aware else self.zone))
-        self.panel = Panel(self.state)
+        # programs.toml: its sets and defaults shape the base settings and the panel's lists
+        from shaderkit.resources import bundled_manifest
+
+        root = options.shader_root
+        self._load_start_manifest(os.path.join(root, "programs.toml") if root else str(bundled_manifest()),
+                                  settings)
+        self.panel = Panel(self.state, self.choices)
         self.panel.visible = options.panel
         self.controller = CameraController(camera)
         self.home = (camera.position.copy(), camera.target.copy())
@@ -131,6 +138,7 @@ class Viewer(WindowMixin, InputMixin, ReloadMixin, FrameMixin, ExportMixin, Loop
         self._start = None
         self._anim_time = 0.0
         self._reload_started: float | None = None
+        self._manifest_recheck = False               # F5: programs.toml too, at the next boundary
         self.window = None
         self._good_state = None
         self._variant_error: str | None = None

@@ -86,9 +86,11 @@ class ExportMixin:
                          "height_lines": self.state.height_lines, "quality": self.state.quality,
                          "day": None if self.state.day is None else self.state.day.isoformat(),
                          "minutes": self.state.minutes},
+               "manifest": {"path": self.manifest_path, "error": self._manifest_error},   # as adopted
                # the panel's widgets as last laid out (pixels x, y, w, h): where a script clicks
                "panel": None if self.ui is None else {
                    "visible": self.panel.visible, "frames": self.ui.frames, "rects": self.ui.rects,
+                   "choices": self.panel.choices.as_json(),   # its lists: programs.toml's sets, overlays
                    "window": self.ui.windows[0] if self.ui.windows else None}}
         try:
             with open(self.options.report, "w", encoding="utf-8") as fh:

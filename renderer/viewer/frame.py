@@ -36,7 +36,7 @@ class FrameMixin:
         return hit
 
     def settings(self) -> RenderSettings:
-        return self.state.settings(self.base, self._sun_at)
+        return self.state.settings(self.base, self._sun_at, self.choices)
 
     def _will_compile(self, settings: RenderSettings) -> bool:
         axes = (tuple(sorted(settings.axis_values().items())), settings.ssao, settings.ssao_half_res,

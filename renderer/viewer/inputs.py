@@ -108,7 +108,7 @@ class InputMixin:
         elif name == "Tab":
             self.panel.visible = not self.panel.visible
         elif name == "O":
-            self.state.cycle_overlay(-1 if shift else 1)
+            self.state.cycle_overlay(-1 if shift else 1, self.choices.overlays)
             self._note(f"overlay {self.state.overlay_name} ({self.state.overlay})")
         elif name == "H":
             self.show_hud = not self.show_hud

@@ -21,10 +21,10 @@ from datetime import date, timedelta
 
 from imgui_bundle import imgui
 
-from shaderkit.renderer.scene.settings import OVERLAY_NAMES, set_names
+from shaderkit.renderer.scene.settings import OVERLAY_NAMES
 
 from .imgui_gl import ImguiRenderer
-from .state import GROUPS, OVERLAY_ORDER, QUALITIES, ROWS, Panel, ViewState
+from .state import GROUPS, QUALITIES, ROWS, Panel, ViewState
 
 MARGIN = 8
 PANEL_WIDTH = 300
@@ -209,12 +209,12 @@ class PanelUI:
 
         imgui.separator()
         for group in GROUPS:
-            value = self._combo(group, _GROUP_LABELS[group], (None,) + set_names(group), getattr(s, group),
+            value = self._combo(group, _GROUP_LABELS[group], (None,) + self.panel.choices.sets(group), getattr(s, group),
                                 lambda n: n or "off")
             setattr(s, group, value)
         s.quality = self._combo("quality", "quality", sorted(set(QUALITIES) | {s.quality}), s.quality,
                                 lambda q: f"{q:g}")
-        s.overlay = self._combo("overlay", "overlay", OVERLAY_ORDER, s.overlay,
+        s.overlay = self._combo("overlay", "overlay", self.panel.choices.overlays, s.overlay,
                                 lambda o: OVERLAY_NAMES.get(o, str(o)))
         imgui.pop_item_width()
 

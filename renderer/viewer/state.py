@@ -2,8 +2,9 @@
 date and time of day; and the settings a frame gets from it.  CPU only (no GL, no window).
 
 The effects are the manifest's variant sets (``shaders/programs.toml`` [sets], as ``render
---ssao fixed`` takes them): a frame's settings are the base settings with every field any set
-touches put back to its default, then the chosen set of each group applied.  The sun follows
+--ssao fixed`` takes them; ``Choices`` holds the viewer's manifest's, replaced when it is
+edited): a frame's settings are the base settings with every field any set touches put back
+to its default, then the chosen set of each group applied.  The sun follows
 the date and time of day at the camera's latitude and longitude (``scene.sun``); without a
 date it is the settings' own light (the UBO default, ``--date`` or ``--url``).
 """
@@ -15,12 +16,13 @@ from dataclasses import dataclass
 from datetime import date, datetime, timedelta
 from zoneinfo import ZoneInfo
 
+from shaderkit.renderer.errors import UsageError
 from shaderkit.renderer.scene.settings import (
+    AXIS_FIELDS,
     OVERLAY_NAMES,
     OVERLAYS,
     RenderSettings,
-    set_fields,
-    set_names,
+    scene_model,
 )
 
 GROUPS = ("ssao", "shadows", "height_lines")
@@ -29,15 +31,41 @@ OVERLAY_ORDER = tuple(OVERLAYS.values())
 STEP_MINUTES = 30
 
 
-def _effect_fields() -> set[str]:
-    return {f for g in GROUPS for n in set_names(g) for f in set_fields(g, n)}
+class Choices:
+    """What the manifest offers the panel and the hotkeys: each group's variant sets and the
+    overlays (OVERLAY_MODE's values).  The viewer makes a new one when programs.toml changes."""
+
+    def __init__(self, scenes=None):
+        self.scenes = scenes if scenes is not None else scene_model()
+        axis = self.scenes.axes.get("OVERLAY_MODE")
+        self.overlays = tuple(o for o in OVERLAY_ORDER if axis is None or o in axis.values)
+
+    def sets(self, group: str) -> tuple[str, ...]:
+        return tuple(s.name for s in self.scenes.sets.values() if s.group == group)
+
+    def set_fields(self, group: str, name: str) -> dict:
+        """A variant set as RenderSettings field values: its axes, then its runtime parameters."""
+        chosen = self.scenes.sets.get(f"{group}.{name}")
+        if chosen is None:
+            raise UsageError(f"unknown {group} set {name!r}; valid: {', '.join(self.sets(group))}")
+        fields = {AXIS_FIELDS[a][0]: AXIS_FIELDS[a][2](v) for a, v in chosen.values if a in AXIS_FIELDS}
+        fields.update(chosen.runtime)
+        return fields
+
+    def as_json(self) -> dict:
+        return {**{group: list(self.sets(group)) for group in GROUPS}, "overlays": list(self.overlays)}
 
 
-def strip_effects(settings: RenderSettings) -> RenderSettings:
+def _effect_fields(choices: Choices) -> set[str]:
+    return {f for g in GROUPS for n in choices.sets(g) for f in choices.set_fields(g, n)}
+
+
+def strip_effects(settings: RenderSettings, choices: Choices | None = None) -> RenderSettings:
     """``settings`` with every field a variant set can change at its default."""
     defaults = {f.name: f.default for f in dataclasses.fields(RenderSettings)
                 if f.default is not dataclasses.MISSING}
-    return settings.replace(**{name: defaults[name] for name in _effect_fields() if name in defaults})
+    fields = _effect_fields(choices or Choices())
+    return settings.replace(**{name: defaults[name] for name in fields if name in defaults})
 
 
 @dataclass
@@ -52,9 +80,9 @@ class ViewState:
     zone: str = "Europe/Vienna"
 
     # -- overlays ------------------------------------------------------------------------------
-    def cycle_overlay(self, step: int) -> None:
-        i = OVERLAY_ORDER.index(self.overlay) if self.overlay in OVERLAY_ORDER else 0
-        self.overlay = OVERLAY_ORDER[(i + step) % len(OVERLAY_ORDER)]
+    def cycle_overlay(self, step: int, order: tuple = OVERLAY_ORDER) -> None:
+        i = order.index(self.overlay) if self.overlay in order else 0
+        self.overlay = order[(i + step) % len(order)]
 
     @property
     def overlay_name(self) -> str:
@@ -88,13 +116,15 @@ class ViewState:
         return f"{self.day.isoformat()} {self.minutes // 60:02d}:{self.minutes % 60:02d} {self.zone}"
 
     # -- the frame's settings --------------------------------------------------------------------
-    def settings(self, base: RenderSettings, sun_at=None) -> RenderSettings:
-        """``base`` (effects stripped) with this state; ``sun_at(when) -> light dir`` for a date."""
+    def settings(self, base: RenderSettings, sun_at=None, choices: Choices | None = None) -> RenderSettings:
+        """``base`` (effects stripped) with this state; ``sun_at(when) -> light dir`` for a date;
+        ``choices``: the manifest's sets (default: the shipped manifest's)."""
+        choices = choices or Choices()
         effects = {}
         for group in GROUPS:
             name = getattr(self, group)
             if name is not None:
-                effects.update(set_fields(group, name))
+                effects.update(choices.set_fields(group, name))
         settings = base.replace(quality=self.quality, **effects).for_overlay(self.overlay)
         when = self.when()
         if when is not None and sun_at is not None:
@@ -116,8 +146,9 @@ class Panel:
     """The parameter panel's keyboard rows: Up/Down picks a row, Left/Right changes its value
     (keys only while the panel is shown; Tab shows and hides it; ``panel_ui`` draws it)."""
 
-    def __init__(self, state: ViewState):
+    def __init__(self, state: ViewState, choices: Choices | None = None):
         self.state = state
+        self.choices = choices or Choices()
         self.row = 0
         self.visible = False
 
@@ -131,7 +162,7 @@ class Panel:
         elif name == "day":
             s.step_day(step)
         elif name in GROUPS:
-            choices = (None,) + set_names(name)
+            choices = (None,) + self.choices.sets(name)
             current = getattr(s, name)
             i = choices.index(current) if current in choices else 0
             setattr(s, name, choices[(i + step) % len(choices)])
@@ -140,4 +171,4 @@ class Panel:
             i = values.index(s.quality)
             s.quality = values[min(max(i + step, 0), len(values) - 1)]
         elif name == "overlay":
-            s.cycle_overlay(step)
+            s.cycle_overlay(step, self.choices.overlays)

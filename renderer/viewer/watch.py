@@ -2,7 +2,8 @@
 (server/watch.py) on a plain thread instead of an event loop.
 
 watchdog's observer calls back on its own thread; an event for a shader file (editor temp
-files, dot files and backups are not: an atomic rename save shows up as its destination) is
+files, dot files and backups are not: an atomic rename save shows up as its destination; the
+``files`` given, e.g. programs.toml, count whatever their extension) is
 noted with its time and wakes the window (``wake``, glfw's thread-safe empty event).  The
 frame loop calls ``take()`` at each frame boundary: the changed paths once no event came for
 ``debounce_s`` (a burst of saves is one reload), else None.  Without inotify (its watch limit
@@ -39,15 +40,17 @@ class _Handler(FileSystemEventHandler):
         if event.event_type in _IGNORED or event.is_directory:
             return
         paths = [os.fsdecode(p) for p in (event.src_path, getattr(event, "dest_path", "")) if p]
-        paths = [p for p in paths if is_shader_file(os.path.basename(p), self.watcher.extensions)]
+        paths = [p for p in paths if is_shader_file(os.path.basename(p), self.watcher.extensions)
+                 or os.path.abspath(p) in self.watcher.files]
         if paths:
             self.watcher._note(paths)
 
 
 class ShaderWatcher:
     def __init__(self, root: str, wake: Callable[[], None] = lambda: None, *,
-                 debounce_s: float = 0.03, extensions=SHADER_EXTENSIONS):
+                 debounce_s: float = 0.03, extensions=SHADER_EXTENSIONS, files=()):
         self.root = os.path.abspath(root)
+        self.files = frozenset(os.path.abspath(f) for f in files)   # watched whatever their name
         self.wake = wake
         self.debounce_s = debounce_s
         self.extensions = tuple(extensions)

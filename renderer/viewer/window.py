@@ -96,15 +96,12 @@ class WindowMixin:
     def _open_gl(self):
         import moderngl
 
-        from shaderkit.renderer.gpu.pipeline import DEFAULT_MANIFEST, Pipeline
+        from shaderkit.renderer.gpu.pipeline import Pipeline
         from shaderkit.renderer.gpu.profiler import FrameProfiler
         from shaderkit.renderer.gpu.program_cache import ProgramCache
 
         self.ctx = ctx = moderngl.create_context(require=330)
-        manifest = (os.path.join(self.options.shader_root, "programs.toml") if self.options.shader_root
-                    else DEFAULT_MANIFEST)
-        self.manifest_path = manifest
-        self.cache = ProgramCache(ctx, manifest)
+        self.cache = ProgramCache(ctx, self.manifest)   # loaded at start-up (manifest_live)
         # tiles stream in on worker threads; each arrival wakes the loop (an arrival is a change)
         self.pipeline = Pipeline(ctx, self.source, cache=self.cache, streaming=True)
         self.pipeline.loader.on_arrival = _wake
@@ -123,7 +120,7 @@ class WindowMixin:
         else:
             os.environ["PYGLFW_LIBRARY"] = saved
 
-        self.ui = PanelUI(ctx, self.state, self.panel)
+        self.ui = PanelUI(ctx, self.state, self.panel)   # its lists: panel.choices
 
     def _key_name(self, key: int):
         import glfw
