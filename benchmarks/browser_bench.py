@@ -72,12 +72,12 @@ def _save(path: Path, text: str) -> float:
 class Server:
     """``cli.py serve --root ROOT --dem DEM`` on an ephemeral loopback port; its log in a file."""
 
-    def __init__(self, root: Path, dem: Path, log: Path):
+    def __init__(self, root: Path, dem: Path, log: Path, variants: str = "defaults"):
         self.log = log
         with open(log, "w") as fh:
             self.proc = subprocess.Popen(
                 [sys.executable, str(REPO / "cli.py"), "serve", "--root", str(root), "--port", "0",
-                 "--variants", "defaults", "--dem", str(dem)],
+                 "--variants", variants, "--dem", str(dem)],
                 cwd=REPO, stdout=fh, stderr=subprocess.STDOUT, text=True)
         deadline, self.url = time.monotonic() + 60, None
         while self.url is None and time.monotonic() < deadline and self.proc.poll() is None:

@@ -348,7 +348,15 @@ def plot(results: dict, directory: Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--browser" in argv:   # the second machine: SwiftShader through /view (its own options)
+        from benchmarks import pipeline_browser_bench
+
+        return pipeline_browser_bench.main([a for a in argv if a != "--browser"])
     parser = argparse.ArgumentParser(prog="shaderkit bench pipeline", description=__doc__.split("\n")[0])
+    parser.add_argument("--browser", action="store_true",
+                        help="figures 2 and 4 in Chromium's SwiftShader through /view against llvmpipe "
+                             "(see `bench pipeline --browser --help`)")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--reps", type=int, default=3, help="timed frames per configuration (median); more: slower")
     parser.add_argument("--quick", action="store_true", help="640x360 and the first view only")
