@@ -120,10 +120,8 @@ def embedded_pipeline(gl_context, shared_cache, embedded_source):
     pipeline.release()  # leaves the session cache alone
 
 
-class MasksDropped:
-    """A tile source with every ``valid`` mask dropped: its tiles upload as R16UI (G reads 0, all
-    valid), so the heights clamped beyond a DEM's edge are drawn again, as before issue 15 item
-    3b cut them (test_data_edge; scenes that need terrain reaching far past the small embedded DEM)."""
+class SourceWrapper:
+    """A tile source that passes another one's tiles through ``changed(data)``."""
 
     def __init__(self, source):
         self.source = source
@@ -131,14 +129,25 @@ class MasksDropped:
         self.max_zoom = source.max_zoom
         self.name = source.name
 
-    def fetch(self, tile):
-        from shaderkit.renderer.terrain.tiledata import TileData
+    def changed(self, data):
+        return data
 
-        data = self.source.fetch(tile)
-        return TileData(data.tile, data.height_rgb, data.ortho, None)
+    def fetch(self, tile):
+        return self.changed(self.source.fetch(tile))
 
     def height_range(self, tile):
         return self.source.height_range(tile)
+
+
+class MasksDropped(SourceWrapper):
+    """A tile source with every ``valid`` mask dropped: its tiles upload as R16UI (G reads 0, all
+    valid), so the heights clamped beyond a DEM's edge are drawn again, as before issue 15 item
+    3b cut them (test_data_edge; scenes that need terrain reaching far past the small embedded DEM)."""
+
+    def changed(self, data):
+        from shaderkit.renderer.terrain.tiledata import TileData
+
+        return TileData(data.tile, data.height_rgb, data.ortho, None)
 
 
 def default_camera(size=SMALL):

@@ -51,6 +51,7 @@ import numpy as np
 
 from .pipeline_support import (  # noqa: F401
     MasksDropped,
+    SourceWrapper,
     default_camera,
     embedded_pipeline,
     embedded_source,
@@ -302,7 +303,7 @@ def test_the_ground_height_is_the_cut_below_the_camera():
     assert ground_height([], high_camera) == 0.0
 
 
-class PaintedGround:
+class PaintedGround(SourceWrapper):
     """A tile source whose tiles carry an ortho photo of one colour: the albedo of the ground
     plane beyond the data (atmosphere_bg.frag's GROUND_ALBEDO, read from the shader)."""
 
@@ -311,24 +312,17 @@ class PaintedGround:
 
         from .pipeline_support import PROJECT
 
+        super().__init__(source)
         text = (PROJECT / "shaders" / "atmosphere_bg.frag").read_text()
         found = re.search(r"GROUND_ALBEDO = vec3\(([^)]*)\)", text)
         albedo = [float(v) for v in found.group(1).split(",")]
         self.ortho = np.empty((256, 256, 3), dtype=np.uint8)
         self.ortho[...] = np.rint(np.asarray(albedo) * 255.0).astype(np.uint8)
-        self.source = source
-        self.coverage = source.coverage
-        self.max_zoom = source.max_zoom
-        self.name = source.name
 
-    def fetch(self, tile):
+    def changed(self, data):
         from shaderkit.renderer.terrain.tiledata import TileData
 
-        data = self.source.fetch(tile)
         return TileData(data.tile, data.height_rgb, self.ortho, data.valid)
-
-    def height_range(self, tile):
-        return self.source.height_range(tile)
 
 
 def test_the_cut_vanishes_where_the_terrain_is_the_ground(gl_ok, gl_context, shared_cache):  # noqa: F811

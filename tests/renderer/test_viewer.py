@@ -334,6 +334,29 @@ def _edit(path: Path, old: str, new: str) -> int:
     raise AssertionError(f"{old!r} not in {path}")
 
 
+def break_fix_and_quit(viewer, compose: Path, swapped, original) -> int:
+    """After the channel-swap edit of compose.frag: a broken edit shows the red error box and
+    keeps the last good picture, the fix brings the original back, SIGTERM quits cleanly.
+    Returns the broken line (for the report's mapped error)."""
+    mark = len(viewer.lines)
+    line = _edit(compose, "out_color = vec4(colour.bgr, 1.0);", "out_color = vec4(colour_missing, 1.0);")
+    viewer.wait_for("shader error", mark)
+    broken = viewer.snap()
+    box = broken[-40:]
+    assert np.mean((box[..., 0] > 100) & (box[..., 1] < 60)) > 0.3, "a red error box at the bottom"
+    assert np.array_equal(broken[:60], swapped[:60]), "the last good program keeps drawing"
+
+    mark = len(viewer.lines)
+    _edit(compose, "out_color = vec4(colour_missing, 1.0);", "out_color = vec4(colour, 1.0);")
+    viewer.wait_for("reloaded compose", mark)
+    assert np.array_equal(viewer.snap(), original), "fixed: the error is gone, the picture is back"
+
+    viewer.proc.send_signal(signal.SIGTERM)
+    assert viewer.proc.wait(20) == 0
+    viewer.wait_for("quit (SIGTERM)")
+    return line
+
+
 @pytest.mark.slow
 def test_a_saved_shader_shows_within_a_second_and_a_broken_one_shows_its_error(display, tmp_path, gl_context):
     from shaderkit.resources import bundled_shader_root
@@ -355,22 +378,7 @@ def test_a_saved_shader_shows_within_a_second_and_a_broken_one_shows_its_error(d
         assert seen - saved < 1.0, f"save to swap took {seen - saved:.2f} s"
         assert np.array_equal(swapped, original[..., ::-1]), "the new compose draws (channels swapped)"
 
-        mark = len(viewer.lines)
-        line = _edit(compose, "out_color = vec4(colour.bgr, 1.0);", "out_color = vec4(colour_missing, 1.0);")
-        viewer.wait_for("shader error", mark)
-        broken = viewer.snap()
-        box = broken[-40:]
-        assert np.mean((box[..., 0] > 100) & (box[..., 1] < 60)) > 0.3, "a red error box at the bottom"
-        assert np.array_equal(broken[:60], swapped[:60]), "the last good program keeps drawing"
-
-        mark = len(viewer.lines)
-        _edit(compose, "out_color = vec4(colour_missing, 1.0);", "out_color = vec4(colour, 1.0);")
-        viewer.wait_for("reloaded compose", mark)
-        assert np.array_equal(viewer.snap(), original), "fixed: the error is gone, the picture is back"
-
-        viewer.proc.send_signal(signal.SIGTERM)
-        assert viewer.proc.wait(20) == 0
-        viewer.wait_for("quit (SIGTERM)")
+        line = break_fix_and_quit(viewer, compose, swapped, original)
     finally:
         viewer.close()
     report = json.loads((tmp_path / "report.json").read_text())

@@ -18,7 +18,7 @@ import time
 import numpy as np
 import pytest
 
-from tests.renderer.test_viewer import PROJECT, _edit, _Viewer, display  # noqa: F401 - a fixture
+from tests.renderer.test_viewer import PROJECT, _edit, _Viewer, break_fix_and_quit, display  # noqa: F401 - a fixture
 
 pytestmark = pytest.mark.slow   # a server and a window: seconds
 
@@ -84,22 +84,7 @@ def test_watch_url_edits_on_the_server_show_in_the_window(display, tmp_path, gl_
         swapped = viewer.snap()
         assert np.array_equal(swapped, original[..., ::-1]), "the served compose draws (channels swapped)"
 
-        mark = len(viewer.lines)
-        line = _edit(compose, "out_color = vec4(colour.bgr, 1.0);", "out_color = vec4(colour_missing, 1.0);")
-        viewer.wait_for("shader error", mark)
-        broken = viewer.snap()
-        box = broken[-40:]
-        assert np.mean((box[..., 0] > 100) & (box[..., 1] < 60)) > 0.3, "a red error box at the bottom"
-        assert np.array_equal(broken[:60], swapped[:60]), "the last good program keeps drawing"
-
-        mark = len(viewer.lines)
-        _edit(compose, "out_color = vec4(colour_missing, 1.0);", "out_color = vec4(colour, 1.0);")
-        viewer.wait_for("reloaded compose", mark)
-        assert np.array_equal(viewer.snap(), original), "fixed: the error is gone, the picture is back"
-
-        viewer.proc.send_signal(signal.SIGTERM)
-        assert viewer.proc.wait(20) == 0
-        viewer.wait_for("quit (SIGTERM)")
+        line = break_fix_and_quit(viewer, compose, swapped, original)
     finally:
         viewer.close()
         assert server.close() in (0, 130), "\n".join(server.lines)

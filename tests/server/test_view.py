@@ -99,14 +99,20 @@ def render_request(gl_context, request, **changes):
     return frame, settings
 
 
-def module_dem_server(austria_dem_path, tmp_path_factory):
+def module_dem_server(austria_dem_path, tmp_path_factory, variants: str = "defaults"):
     """One ``cli.py serve --dem`` of the project's shaders for a module's tests: its base URL
     (a module wraps it: ``dem_server = pytest.fixture(scope="module")(module_dem_server)``)."""
-    server = DemServer(SHADERS, austria_dem_path, tmp_path_factory.mktemp("serve") / "serve.log")
+    server = DemServer(SHADERS, austria_dem_path, tmp_path_factory.mktemp("serve") / "serve.log", variants=variants)
     try:
         yield server.url
     finally:
         server.stop()
+
+
+def module_used_server(austria_dem_path, tmp_path_factory):
+    """``module_dem_server`` with ``--variants used``: what the manifest's sets and toggles reach
+    (the overlays, the effect sets, [sets.pipeline.forward]); wrapped the same way."""
+    yield from module_dem_server(austria_dem_path, tmp_path_factory, variants="used")
 
 
 async def load_view(page, url: str) -> list[str]:

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.server.test_view import PROJECT_ROOT, SHADERS, DemServer, load_view
+from tests.server.test_view import PROJECT_ROOT, SHADERS, DemServer, load_view, module_used_server
 from tests.server.test_view_vs_render import SIZE, VIEWPORT, _preset_query  # noqa: F401 (VIEWPORT: the browser's size)
 
 EFFECTS_JS = PROJECT_ROOT / "server/static/view/effects.js"
@@ -77,14 +77,7 @@ def test_the_pages_effect_sets_are_the_manifests():
 # -- in the browser -------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def used_server(austria_dem_path, tmp_path_factory):
-    """The page's sets are served: ``--variants used`` (what the manifest's sets reach)."""
-    server = DemServer(SHADERS, austria_dem_path, tmp_path_factory.mktemp("serve") / "serve.log", variants="used")
-    try:
-        yield server.url
-    finally:
-        server.stop()
+used_server = pytest.fixture(scope="module")(module_used_server)   # the sets are served
 
 
 def _query(config_changes: dict | None, date: str | None) -> str:

@@ -18,7 +18,7 @@ import io
 import numpy as np
 import pytest
 
-from tests.server.test_view import SHADERS, DemServer, load_view, render_request
+from tests.server.test_view import load_view, module_used_server, render_request
 from tests.server.test_view_vs_render import MAX_RMSE, MAX_RMSE_TERRAIN, SIZE, VIEWPORT, _preset_query  # noqa: F401
 
 pytestmark = [pytest.mark.asyncio, pytest.mark.browser, pytest.mark.slow]
@@ -30,14 +30,7 @@ STATE = ("() => ({axes: window.shaderkitView.axes, programs: window.shaderkitVie
          " hash: location.hash})")
 
 
-@pytest.fixture(scope="module")
-def used_server(austria_dem_path, tmp_path_factory):
-    """``serve --variants used``: the sets' reach, [sets.pipeline.forward] among them."""
-    server = DemServer(SHADERS, austria_dem_path, tmp_path_factory.mktemp("serve") / "serve.log", variants="used")
-    try:
-        yield server.url
-    finally:
-        server.stop()
+used_server = pytest.fixture(scope="module")(module_used_server)   # the sets are served
 
 
 async def _shot(page) -> np.ndarray:

@@ -22,7 +22,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.server.test_view import PROJECT_ROOT, SHADERS, DemServer, _url_decode, load_view, render_request
+from tests.server.test_view import (
+    PROJECT_ROOT,
+    _url_decode,
+    load_view,
+    module_used_server,
+    render_request,
+)
 from tests.server.test_view_vs_render import SIZE, VIEWPORT, _preset_query  # noqa: F401 (VIEWPORT: the browser's size)
 
 PROGRAMS = ("atmosphere_bg", "tile", "compose")
@@ -70,13 +76,7 @@ def test_the_pages_axis_fields_and_constraints_match_the_manifest_and_render_url
 # -- in the browser -------------------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def used_server(austria_dem_path, tmp_path_factory):
-    server = DemServer(SHADERS, austria_dem_path, tmp_path_factory.mktemp("serve") / "serve.log", variants="used")
-    try:
-        yield server.url
-    finally:
-        server.stop()
+used_server = pytest.fixture(scope="module")(module_used_server)
 
 
 def _query(config_changes: dict) -> str:
