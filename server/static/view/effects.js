@@ -16,7 +16,7 @@
 // Drawn: every set. Not drawn: the shadow map thumbnails (overlay_shadowmaps_enabled), listed in
 // urlState.ignored.
 // A variant the manifest lacks: SSAO_KERNEL_SIZE goes back to the set's own value, then the whole
-// set is dropped (listed in ignored), before any axis of the scene but FORWARD_SHADING (main.js
+// set is dropped (listed in ignored), before any axis of the scene but FORWARD_SHADING (programs.js
 // resolveFrame; the forward variants exclude the passes, so the frame stays deferred).
 // Nothing is made for a set that is off: no program slot, no target, no heightmap.
 
@@ -137,7 +137,7 @@ export class FrameEffects {
     this.settings = { ssao: null, heightmapSize: 0, cascades: null };
   }
 
-  // the axis values of the programs installed (main.js, at the swap), frameEffects' answer and
+  // the axis values of the programs installed (programs.js, at the swap), frameEffects' answer and
   // the UBO's sun_light_dir (float32, as the desktop reads it back for the cascades)
   configure(values, wanted, lightDir) {
     const ssao = values.SSAO_ENABLED === 1

@@ -125,9 +125,9 @@ export class Renderer {
     gl.bufferData(gl.ELEMENT_ARRAY_BUFFER, this.indices, gl.STATIC_DRAW);
     gl.bindVertexArray(null);
     this.screenVao = gl.createVertexArray();
-    this.forward = false;          // draw the forward frame (main.js: the variants drawn say so)
+    this.forward = false;          // draw the forward frame (programs.js: the variants drawn say so)
     this.profile = null;           // {stage: ms} of the last frame while set (an object), else off
-    this.effects = new FrameEffects(this);   // SSAO / shadow passes (main.js configures them)
+    this.effects = new FrameEffects(this);   // SSAO / shadow passes (programs.js configures them)
     this.size = null;
     this.decodeFbo = gl.createFramebuffer();
   }
