@@ -8,11 +8,19 @@ encoding of heights.py), written in parallel, resumable, with a ``metadata.json`
   writes B = 0 and ignores B), so FolderTileSource gives the renderer the same mask;
   a tile with no sample on real data is not written (a missing file is an empty tile to every
   reader: FolderTileSource, HttpTileSource behind nginx, the original);
-* parallel: ``jobs`` worker processes (spawned; each opens the DEM once, reads only its tiles'
-  windows, writes its tiles itself), tiles handed out in chunks, coarse zooms first;
+* parallel: ``jobs`` processes make tiles: this one and ``jobs - 1`` helpers (spawned; each opens
+  the DEM once, reads only its tiles' windows, writes its tiles itself and sends back only sizes).
+  Every tile is independent of the others (no zoom is built from another), so helpers take chunks
+  from the coarse end of the list and this process from the fine end.  A helper costs a start-up
+  (interpreter, numpy/rasterio imports, the DEM opened: ~0.5 s CPU, 0.5-1 s wall on the 2-core dev
+  box), so a build gets one helper per ``MIN_TILES_PER_HELPER`` tiles to make at most, and none
+  below that: it runs inline (``helpers_for``).  A helper is faster only with a core to itself:
+  where other jobs keep the cores busy (and the kernel shares CPU time between sessions,
+  autogroup) it adds its start-up and no CPU time, and ``jobs=1`` is the faster choice;
 * resumable: a tile whose file exists is not regenerated, every file is written atomically
   (temporary name, then rename), so an interrupted run leaves no broken tile and a rerun writes
-  only what is missing;
+  only what is missing; Ctrl-C: helpers ignore SIGINT, this process cancels the work not started
+  and waits only for the chunks in flight;
 * ``metadata.json``: bounds (lon/lat and Mercator), zoom range, tile size, encoding, scheme,
   the source and its CRS.  FolderTileSource reads it back: coverage, max zoom and height ranges,
   so ``render --tiles DIR`` selects the same tiles as ``render --dem FILE``.
@@ -23,12 +31,16 @@ The folder is plain static files: any static server (nginx, the original's tile 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import sys
+import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -39,7 +51,14 @@ from .heights import TILE_SIZE
 from .tilesource import METADATA_NAME, read_metadata
 
 PATTERN = "{z}/{x}/{y}.png"
-CHUNK = 32
+CHUNK = 32  # tiles per helper work item (~60 ms of the Austria DEM's tiles)
+PARENT_CHUNK = 16  # this process's own item: it refills its helpers twice per helper item
+IN_FLIGHT_PER_HELPER = 2  # one running, one queued: a helper never waits for this process
+# A helper pays for itself once the build is well beyond what this process makes while the helper
+# starts (~0.5 s idle).  bench tiles --break-even, quiet 2-core box, Austria (~2 ms a tile): jobs 2
+# against 1 with the helper forced is 0.62x at 142 tiles, 0.98x at 279, 1.04x at 391, 1.17x at 475,
+# 1.35x at 671, 1.53x at 1331.  Slower tiles (windowed reads of a big DEM) break even sooner.
+MIN_TILES_PER_HELPER = 500
 
 
 @dataclass
@@ -50,7 +69,9 @@ class PyramidSummary:
     nodata: int = 0  # no sample on real data: not written
     bytes: int = 0  # PNG bytes written
     seconds: float = 0.0
-    jobs: int = 1
+    jobs: int = 1  # as asked
+    processes: int = 1  # that made tiles: this one and its helpers (helpers_for)
+    by_helpers: int = 0  # tiles the helpers made (written or found without data)
     zooms: tuple[int, int] = (0, 0)
     per_zoom: dict = field(default_factory=dict)
 
@@ -65,7 +86,8 @@ class PyramidSummary:
     def line(self) -> str:
         return (f"tiles: {self.written} written, {self.existing} already there, {self.nodata} without data "
                 f"(of {self.tiles}, zoom {self.zooms[0]}-{self.zooms[1]}) in {self.seconds:.1f} s: "
-                f"{self.tiles_per_s:.0f} tiles/s, {self.mb_per_s:.2f} MB/s, {self.jobs} job(s)")
+                f"{self.tiles_per_s:.0f} tiles/s, {self.mb_per_s:.2f} MB/s, "
+                f"{self.processes} process(es) (jobs {self.jobs})")
 
 
 def parse_zoom_range(text: str) -> tuple[int, int]:
@@ -118,7 +140,13 @@ def _open_source(dem: str):
 
 def _init_worker(dem: str) -> None:
     global _SOURCE
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the parent's to handle (it stops us)
     _SOURCE = _open_source(dem)
+
+
+def _ready() -> int:
+    """A helper's first item: its result says the helper is up (imports done, DEM open)."""
+    return os.getpid()
 
 
 def _make_tiles(root: str, tiles: list[tuple[int, int, int]], source=None) -> list[tuple[int, int, int]]:
@@ -149,6 +177,67 @@ def _make_tiles(root: str, tiles: list[tuple[int, int, int]], source=None) -> li
 
 
 # --- the driver --------------------------------------------------------------------------------
+
+def helpers_for(todo: int, jobs: int, min_tiles_per_helper: int = MIN_TILES_PER_HELPER) -> int:
+    """Helper processes for ``todo`` tiles with ``jobs`` processes in all: sized by the work, so a
+    small build (or a resumed one with little left) does not wait for helpers it does not need."""
+    return max(0, min(jobs - 1, todo // max(int(min_tiles_per_helper), 1)))
+
+
+def _take(queue: deque, n: int, *, front: bool) -> list:
+    pop = queue.popleft if front else queue.pop
+    return [pop() for _ in range(min(n, len(queue)))]
+
+
+@contextlib.contextmanager
+def _sigint_ignored_in_children():
+    """Helpers are spawned with SIGINT ignored (inherited through exec, kept by Python): a
+    terminal's Ctrl-C reaches the whole process group, and a helper still importing would print a
+    traceback of its own; the parent alone acts on it (it cancels the rest, see below)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _make_with_helpers(root: str, todo: list, source, dem: str, helpers: int, account) -> None:
+    """``todo`` made by this process and ``helpers`` spawned ones.  This process does not wait
+    idle: it makes tiles from the end of the list from the start (its source is open and warm), and
+    feeds each helper from the front once that helper says it is up, so a slow start-up costs
+    nothing but that helper's share.  An error or Ctrl-C cancels what has not started and waits
+    only for the chunks in flight (each tile is written atomically: nothing half-written stays)."""
+    import multiprocessing
+
+    queue = deque(todo)
+    pool = ProcessPoolExecutor(max_workers=helpers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_init_worker, initargs=(dem,))
+    try:
+        with _sigint_ignored_in_children():
+            starting = {pool.submit(_ready) for _ in range(helpers)}  # spawns the helpers
+        running: set = set()
+        up = 0
+        while queue or running:
+            for future in [f for f in starting if f.done()]:
+                starting.discard(future)
+                future.result()  # a helper that failed to start fails the build
+                up += 1
+            for future in [f for f in running if f.done()]:
+                running.discard(future)
+                account(future.result(), True)
+            while queue and len(running) < IN_FLIGHT_PER_HELPER * up:
+                running.add(pool.submit(_make_tiles, root, _take(queue, CHUNK, front=True)))
+            if queue:
+                account(_make_tiles(root, _take(queue, PARENT_CHUNK, front=False), source))
+            elif running:
+                wait(running, return_when=FIRST_COMPLETED)
+    finally:
+        # helpers still starting when the work ran out: they exit once up (this waits for them)
+        pool.shutdown(wait=True, cancel_futures=True)
+
 
 def _progress(total: int, enabled: bool | None):
     if enabled is None:
@@ -190,8 +279,10 @@ def write_metadata(root: Path, source, bounds: Bounds, zooms: tuple[int, int], s
 
 def build_pyramid(dem, out, *, zooms: tuple[int, int] | None = None, bounds: Bounds | None = None,
                   jobs: int | None = None, progress: bool | None = None,
-                  log: Callable[[str], None] | None = None) -> PyramidSummary:
-    """Write the pyramid of ``dem`` into ``out`` (created); see the module doc."""
+                  log: Callable[[str], None] | None = None,
+                  min_tiles_per_helper: int = MIN_TILES_PER_HELPER) -> PyramidSummary:
+    """Write the pyramid of ``dem`` into ``out`` (created); see the module doc.
+    ``min_tiles_per_helper``: 1 starts every helper ``jobs`` allows (tests, the break-even bench)."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: is a file, not a folder")
@@ -226,7 +317,9 @@ def build_pyramid(dem, out, *, zooms: tuple[int, int] | None = None, bounds: Bou
         bar.update(summary.existing)
     started = time.perf_counter()
 
-    def account(results):
+    def account(results, by_helper=False):
+        if by_helper:
+            summary.by_helpers += len(results)
         for z, size, existed in results:
             if existed:
                 summary.existing += 1
@@ -239,19 +332,14 @@ def build_pyramid(dem, out, *, zooms: tuple[int, int] | None = None, bounds: Bou
         if bar is not None:
             bar.update(len(results))
 
+    helpers = helpers_for(len(todo), jobs, min_tiles_per_helper)
+    summary.processes = 1 + helpers
     try:
-        if jobs == 1 or len(todo) <= CHUNK:
+        if helpers == 0:
             for i in range(0, len(todo), CHUNK):
                 account(_make_tiles(str(out), todo[i:i + CHUNK], source))
         else:
-            import multiprocessing
-
-            chunks = [todo[i:i + CHUNK] for i in range(0, len(todo), CHUNK)]
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"),
-                                     initializer=_init_worker, initargs=(str(dem),)) as pool:
-                futures = [pool.submit(_make_tiles, str(out), chunk) for chunk in chunks]
-                for future in as_completed(futures):
-                    account(future.result())
+            _make_with_helpers(str(out), todo, source, str(dem), helpers, account)
     finally:
         if bar is not None:
             bar.close()
