@@ -29,49 +29,23 @@ expansion, from there on).  Injected ``-D`` values and undecided names stay name
 driver expands them the same way; a rewrite that reads a macro an undecided group left unknown
 is marked ``UNSURE`` (the residual then resolves keys one by one).  Walks with no macro
 reaching ``__LINE__`` pay one set lookup per directive.
+
+This module is the walk's side (which spans and conditionals can reach ``__LINE__``, what a
+span's lines become); ``line_marks.py`` holds the marks it leaves in the macro table,
+``line_expansion.py`` the expansion, ``line_tokens.py`` the tokens and the writing-out.
 """
 
 from __future__ import annotations
 
 import re
-from collections import deque
 
-from .expr import UNKNOWN, Macro, MacroTable
+from .expr import UNKNOWN, Macro
+from .line_expansion import SpanRewriter
+from .line_marks import DECLARED, KEPT, MARK, SEEN, UNSURE, undecided  # noqa: F401 (DECLARED: preprocess.py)
 from .source import CodeSpan, FileScan
 
-# Marks in the walk's macro table: not identifiers, so no source can name them.  They live in
-# the table because everything that saves, restores or replays a walk's state keeps the table:
-# a kept group's branches (conditionals.py) and the expansion memo (memo.py), whose recordings
-# then read ``SEEN`` as an input.  Presence is what counts (a kept group may leave UNKNOWN).
-SEEN = " __LINE__ can be reached through a macro"
-KEPT = " __LINE__ is left to the driver"
-UNSURE = " __LINE__ numbers depend on undecided macros"
-DECLARED = " unknown by request: "   # + a name the caller marked unknown (not left so by a group)
-
-
-class _Mark:
-    def __repr__(self) -> str:
-        return "MARK"
-
-
-MARK = _Mark()
-
-_IDENT = re.compile(r"[A-Za-z_]\w*\Z")
 _IDENTS = re.compile(r"[A-Za-z_]\w*")
 _DEFINE_NAME = re.compile(r"\s*([A-Za-z_]\w*)")
-_TOKEN = re.compile(r"""
-    [ \t\f\v\r]+ | \n | //[^\n]* | /\*.*?(?:\*/|\Z)
-  | (?P<t> "(?:\\.|[^"\\\n])*"?
-         | [A-Za-z_]\w*
-         | \.?\d(?:[eEpP][+-]|[\w.])*
-         | \#\#|<<=|>>=|\+\+|--|<<|>>|<=|>=|==|!=|&&|\|\||\^\^|[-+*/%&|^]=
-         | \S)
-""", re.VERBOSE | re.DOTALL)
-_WORD = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.")
-_OPERATOR = frozenset("+-*/%<>=!&|^#")
-_TIGHT_AFTER = frozenset({"(", "["})
-_TIGHT_BEFORE = frozenset({")", "]", ",", ";"})
-MAX_TOKENS = 50_000   # per code span: rewriting stops there, the rest is left to the driver
 
 
 def body_reaches_line(body) -> bool:
@@ -102,7 +76,7 @@ def span_lines(walk, scan: FileScan, instance: int, span: CodeSpan) -> list[str]
             defs[UNSURE] = MARK
         return [_LINE_WORD.sub(str(numbers[k]), text) if "__LINE__" in text else text
                 for k, text in enumerate(lines)]
-    rewriter = _Rewriter(walk)
+    rewriter = SpanRewriter(walk)
     out = rewriter.rewrite(lines, span.starts_in_comment, numbers)
     if rewriter.declined:
         defs[KEPT] = MARK
@@ -154,7 +128,7 @@ def _may_reach(walk, names) -> bool:
         if m is None:
             continue
         if m is UNKNOWN:
-            if _undecided(walk, name):
+            if undecided(walk, name):
                 return True
             continue
         if not isinstance(m, Macro):
@@ -168,324 +142,4 @@ def _may_reach(walk, names) -> bool:
                 seen.add(tok)
                 todo.append(tok)
     return False
-
-
-def _undecided(walk, name: str) -> bool:
-    """Is ``name`` (unknown to the table) unknown because an undecided group changed it, so that
-    a walk with the caller's values may give it any definition?  Not for names the caller
-    marked unknown (the axes of a residual: each key injects a value, which stays a name) or
-    that only the driver knows (``GL_*``, ``__FILE__``, the profile names)."""
-    if name.startswith("GL_") or name in _DRIVER_NAMES:
-        return False
-    return walk.table.lookup(DECLARED + name) is None
-
-
-_DRIVER_NAMES = frozenset(MacroTable.TARGET_NAMES | {"__FILE__", "__LINE__"})
-
-
-# -- expansion ------------------------------------------------------------------------------
-class _Decline(Exception):
-    """This invocation cannot be written out exactly: leave it to the driver."""
-
-
-class _Rewriter:
-    """C's macro expansion (hide sets, arguments expanded before substitution unless next to
-    ``##``, rescans that read on into the code) over the tokens of one code span, with
-    glslang's ``__LINE__``."""
-
-    def __init__(self, walk):
-        self.walk = walk
-        self.declined = False     # an invocation that evaluates __LINE__ was left as written
-        self.unsure = False       # read a macro an undecided group left unknown
-        self.evaluated = False    # wrote a number somewhere
-
-    # macros as the driver will see them; None: a name we leave for the driver to expand
-    def lookup(self, name: str):
-        table = self.walk.table
-        m = table.lookup(name)
-        if m is None:
-            return None
-        if m is UNKNOWN:
-            if _undecided(self.walk, name):
-                self.unsure = True
-            return None
-        if not isinstance(m, Macro):
-            return None
-        if m.origin == "define" and not self._injected_reaches(m):
-            return None   # an injected value (an axis): its #define line is in the text
-        return m
-
-    def _injected_reaches(self, m: Macro) -> bool:
-        if "__LINE__" in m.body or "##" in m.body:
-            return True
-        table = self.walk.table
-        return any(isinstance(table.lookup(t), Macro) for t in m.body if _IDENT.match(t))
-
-    # -- the span --------------------------------------------------------------------------
-    def rewrite(self, lines: list[str], starts_in_comment: bool, numbers: list[int]) -> list[str]:
-        text = "\n".join(lines)
-        toks = _tokens(text, starts_in_comment)
-        self.toks, self.numbers = toks, numbers
-        edits = []
-        prev = None          # the last token the driver will see before the next one
-        self.budget = MAX_TOKENS   # for the span: a macro that doubles forty times is no hang
-        i = 0
-        while i < len(toks):
-            tok, line, _, _ = toks[i]
-            if tok == "__LINE__":
-                edits.append((i, i, [str(numbers[line])]))
-                self.evaluated = True
-                prev = None
-                i += 1
-                continue
-            m = self.lookup(tok) if tok[0].isalpha() or tok[0] == "_" else None
-            if m is None:
-                prev = tok
-                i += 1
-                continue
-            self.pos, self.cur, self.line_seen = i + 1, numbers[line], False
-            try:
-                out = self._invoke(tok, m)
-            except (_Decline, RecursionError) as err:   # RecursionError: arguments nested too deeply
-                self.declined = True
-                if self.budget < 0 or isinstance(err, RecursionError):
-                    break   # the rest of the span stays as written
-                prev = tok
-                i += 1
-                continue
-            if out is None:          # a function-like name without arguments
-                prev = tok
-                i += 1
-                continue
-            j = self.pos - 1
-            if self.line_seen:
-                words = [t for t, _, _, _ in out]
-                if self._exact(out, prev):
-                    edits.append((i, j, words))
-                    self.evaluated = True
-                else:
-                    self.declined = True
-            if out:
-                prev = out[-1][0]
-            i = j + 1
-        return _apply(text, toks, edits, len(lines))
-
-    def _exact(self, out: list, prev) -> bool:
-        """Will the driver, reading the written tokens, produce exactly them?"""
-        for k, (tok, _, _, note) in enumerate(out):
-            if tok in ("#", "##"):
-                return False   # a '#' could start a directive
-            if note is None:
-                continue
-            if k + 1 < len(out):
-                after = out[k + 1][0]
-            else:
-                after = self.toks[self.pos][0] if self.pos < len(self.toks) else None
-            if after == "(" or (note == "painted" and self.lookup(tok).params is None):
-                return False   # a call the source did not make / a name it would expand again
-        if out and out[0][0] == "(" and prev is not None and (prev[0].isalpha() or prev[0] == "_"):
-            m = self.walk.table.lookup(prev)
-            if m is not None:
-                return False   # the name before might take the '(' as its call
-        return True
-
-    # -- C's algorithm -------------------------------------------------------------------------
-    def _spend(self, n: int) -> None:
-        self.budget -= n
-        if self.budget < 0:
-            raise _Decline()
-
-    def _invoke(self, name: str, m: Macro):
-        """The expansion of the invocation of ``m`` at the source token before ``self.pos``."""
-        work: deque = deque()
-        hide = frozenset((name,))
-        if m.params is None:
-            work.extend(self._substitute(m, [], hide))
-        else:
-            if self._peek(work, True) != "(":
-                return None
-            args = self._collect(work, True)
-            self._check_arity(m, args)
-            work.extend(self._substitute(m, args, hide))
-        return self._rescan(work, True)
-
-    def _peek(self, work: deque, source: bool):
-        if work:
-            return work[0][0]
-        if source and self.pos < len(self.toks):
-            tok, line, _, _ = self.toks[self.pos]
-            self.cur = self.numbers[line]   # glslang's scanner has read it (and puts it back)
-            return tok
-        return None
-
-    def _next(self, work: deque, source: bool):
-        if work:
-            return work.popleft()
-        if source and self.pos < len(self.toks):
-            tok, line, _, _ = self.toks[self.pos]
-            self.pos += 1
-            self.cur = self.numbers[line]
-            return (tok, frozenset(), None)
-        raise _Decline()   # the call goes on past this span (a directive): the driver's error
-
-    def _collect(self, work: deque, source: bool) -> list[list]:
-        self._next(work, source)  # "("
-        args: list[list] = []
-        cur: list = []
-        depth = 0
-        while True:
-            item = self._next(work, source)
-            self._spend(1)
-            tok = item[0]
-            if tok == "(":
-                depth += 1
-            elif tok == ")":
-                if depth == 0:
-                    args.append(cur)
-                    return args
-                depth -= 1
-            elif tok == "," and depth == 0:
-                args.append(cur)
-                cur = []
-                continue
-            elif tok == "__LINE__":   # glslang: fixed at the line the scanner reads it on
-                item = (tok, item[1], self.cur)
-            cur.append(item)
-
-    @staticmethod
-    def _check_arity(m: Macro, args: list) -> None:
-        if len(args) != len(m.params) and not (len(m.params) == 0 and args == [[]]):
-            raise _Decline()
-
-    def _substitute(self, m: Macro, args: list[list], hide: frozenset) -> list[tuple]:
-        body = m.body
-        if m.params is None and "##" not in body:
-            self._spend(len(body))
-            return [(t, hide, None) for t in body]
-        index = {p: k for k, p in enumerate(m.params or ())}
-        expanded: dict[int, list] = {}
-        out: list[tuple] = []
-
-        def raw(tok):
-            if tok in index:
-                return [(t, h | hide, v) for t, h, v in args[index[tok]]]
-            return [(tok, hide, None)]
-
-        k = 0
-        while k < len(body):
-            tok = body[k]
-            if k + 2 < len(body) and body[k + 1] == "##":
-                left = raw(tok)
-                while k + 2 < len(body) and body[k + 1] == "##":
-                    right = raw(body[k + 2])
-                    if left and right:
-                        left = left[:-1] + [(left[-1][0] + right[0][0], hide, None)] + right[1:]
-                    else:
-                        left = left or right
-                    k += 2
-                out += left
-            elif tok in index:
-                n = index[tok]
-                if n not in expanded:
-                    expanded[n] = self._rescan(deque(args[n]), False)
-                out += [(t, h | hide, v) for t, h, v, _ in expanded[n]]
-            else:
-                out.append((tok, hide, None))
-            k += 1
-        self._spend(len(out))
-        return out
-
-    def _rescan(self, work: deque, source: bool) -> list[tuple]:
-        """Expand ``work`` (reading on into the span for calls when ``source``): the tokens,
-        each (text, hide set, line number or None, note: None, "painted" or "fn")."""
-        out: list[tuple] = []
-        while work:
-            tok, hide, ival = work.popleft()
-            self._spend(1)
-            if tok == "__LINE__":
-                self.line_seen = True
-                out.append((str(ival if ival is not None else self.cur), hide, None, None))
-                continue
-            if not (tok[0].isalpha() or tok[0] == "_"):
-                out.append((tok, hide, ival, None))
-                continue
-            if tok in hide:
-                out.append((tok, hide, ival, "painted" if self.lookup(tok) is not None else None))
-                continue
-            m = self.lookup(tok)
-            if m is None:
-                out.append((tok, hide, ival, None))
-            elif m.params is None:
-                work.extendleft(reversed(self._substitute(m, [], hide | {tok})))
-            elif self._peek(work, source) == "(":
-                args = self._collect(work, source)
-                self._check_arity(m, args)
-                work.extendleft(reversed(self._substitute(m, args, hide | {tok})))
-            else:
-                out.append((tok, hide, ival, "fn"))
-        return out
-
-
-def _tokens(text: str, starts_in_comment: bool) -> list[tuple]:
-    """(token, line index, start, end) of the code in ``text``: comments skipped, strings kept."""
-    pos = line = 0
-    if starts_in_comment:
-        close = text.find("*/")
-        if close < 0:
-            return []
-        pos = close + 2
-        line = text.count("\n", 0, pos)
-    out = []
-    for m in _TOKEN.finditer(text, pos):
-        tok = m.group("t")
-        if tok is not None:
-            out.append((tok, line, m.start(), m.end()))
-        else:
-            g = m.group()
-            if g == "\n":
-                line += 1
-            elif g[:2] == "/*":
-                line += g.count("\n")
-    return out
-
-
-def _apply(text: str, toks: list, edits: list, nlines: int) -> list[str]:
-    if not edits:
-        return text.split("\n")
-    parts = []
-    last = 0
-    for i, j, words in edits:
-        start, end = toks[i][2], toks[j][3]
-        written = _join(words)
-        before = text[start - 1] if start > 0 else " "
-        after = text[end] if end < len(text) else " "
-        if not written:
-            written = " " if _glue(before, after) else ""
-        else:
-            if _glue(before, written[0]):
-                written = " " + written
-            if _glue(written[-1], after):
-                written += " "
-        parts += [text[last:start], written, "\n" * text.count("\n", start, end)]
-        last = end
-    parts.append(text[last:])
-    out = "".join(parts).split("\n")
-    assert len(out) == nlines
-    return out
-
-
-def _join(words: list[str]) -> str:
-    out = []
-    for k, w in enumerate(words):
-        if k and ((words[k - 1] not in _TIGHT_AFTER and w not in _TIGHT_BEFORE)
-                  or _glue(words[k - 1][-1], w[0])):
-            out.append(" ")
-        out.append(w)
-    return "".join(out)
-
-
-def _glue(a: str, b: str) -> bool:
-    """Would characters ``a`` and ``b`` side by side merge two tokens into one?"""
-    return (a in _WORD and b in _WORD) or (a in _OPERATOR and b in _OPERATOR) or (
-        a == '"' or b == '"')
 

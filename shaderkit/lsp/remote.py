@@ -11,7 +11,7 @@ import os
 import urllib.parse
 import urllib.request
 
-from .workspace import Finding
+from .findings import Finding
 
 MAX_PAGES = 16
 

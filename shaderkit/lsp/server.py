@@ -28,8 +28,10 @@ from pygls.uris import from_fs_path, to_fs_path
 
 from ..compilers import CompilerSet
 from . import navigation as nav
+from .findings import Finding
 from .lookups import Lookups
-from .workspace import DEFAULT_CAP, MANIFEST, Finding, Project, find_root, load_manifest_text
+from .overlay import MANIFEST, find_root, load_manifest_text
+from .workspace import DEFAULT_CAP, Project
 
 log = logging.getLogger("shaderkit.lsp")
 

@@ -4,6 +4,10 @@ sets reach, compiled on the real compilers and mapped back to the files).
 
 No LSP types here: findings are plain data that ``server.py`` turns into LSP diagnostics.
 Every method of ``Project`` runs in the server's one compile thread (which owns the GL context).
+
+This module keeps the project's state in step with the editor and decides what an edit checks;
+``findings.py`` holds what an analysis reports, ``compile_round.py`` how its programs are chosen
+and compiled.
 """
 
 from __future__ import annotations
@@ -11,54 +15,22 @@ from __future__ import annotations
 import hashlib
 import os
 import time
-from dataclasses import dataclass, field
 
 from ..check import error_diagnostic
-from ..compilers import CompilerSet, drop_summaries
+from ..compilers import CompilerSet
 from ..errors import CompilerUnavailableError, ManifestError, ShaderSourceError, Site, SourceReadError
 from ..preprocess import Preprocessor
 from ..programs import Manifest
 from ..source import SourceCache
 from ..splice import code_only_edit
 from ..variants import VariantResolver
+from .compile_round import CompileRound
+from .findings import Analysis, Finding, finding_from_diagnostic
 from .graph import IncludeGraph, stage_roots
-from .overlay import MANIFEST, OverlayLoader, find_root, load_manifest_text  # noqa: F401
+from .overlay import MANIFEST, OverlayLoader, load_manifest_text
 
 STAGE_SUFFIXES = (".vert", ".frag", ".geom", ".comp")
 DEFAULT_CAP = 64
-
-
-@dataclass
-class Finding:
-    """One diagnostic at an original file's line, seen in one or more contexts (program/variant/target)."""
-    path: str
-    line: int                  # 1-based
-    column: int | None         # 1-based
-    severity: str              # error / warning / note / info
-    message: str
-    contexts: list[str] = field(default_factory=list)
-    related: tuple = ()        # ((path, line, message), ...)
-    source_line: str | None = None
-
-    def group_key(self) -> tuple:
-        return (self.path, self.line, self.column, self.severity, self.message)
-
-
-@dataclass
-class Analysis:
-    """What one edit produced: findings per owner ("program NAME", "file PATH", "manifest")."""
-    owners: dict[str, list[Finding]] = field(default_factory=dict)
-    reset: bool = False                     # the manifest changed: owners not listed are gone
-    logs: list[str] = field(default_factory=list)
-    unavailable: list[str] = field(default_factory=list)   # compiler-missing messages
-    compiled: int = 0
-    capped: bool = False
-
-
-def _variant_label(key, program) -> str:
-    defaults = {a.name: a.default for a in program.axes}
-    diff = [f"{k}={v}" for k, v in key.values if defaults.get(k) != v]
-    return ",".join(diff) or "default"
 
 
 class Project:
@@ -76,7 +48,6 @@ class Project:
         self._manifest_key = None
         self.resolver: VariantResolver | None = None
         self.pp = Preprocessor([self.root], cache=self.cache)
-        self._done: dict = {}     # this analysis: ident -> (diagnostics, units) already compiled
         self._unreported_reset = False   # a manifest reload that no analysis has reported yet
         self.warm_complete = False       # every program's reachable variants resolved (``warm``)
 
@@ -164,11 +135,11 @@ class Project:
             site = err.site or Site(self.manifest_path, 1, 1)
             out.owners["manifest"] = [Finding(site.path or self.manifest_path, site.line or 1, site.column,
                                               "error", err.message)]
-        self._done = {}
+        compiles = CompileRound(self.compilers, self.manifest, self.cap, self.manifest_path)
         if path == self.manifest_path:   # the manifest itself: recheck every program's default variants
             if self.manifest is not None:
                 for name in self.manifest.programs:
-                    self._check_program(name, out)
+                    self._check_program(name, out, compiles)
             return out
         if self.manifest is not None:
             # only the programs whose include trees (any branch) hold the file can read it;
@@ -176,7 +147,7 @@ class Project:
             only = self._candidates(path)
             first = self._programs_reading(path, out, defaults_only=True, only=only)
             if first:
-                self._compile(first, out)
+                compiles.compile(first, out)
                 if partial is not None:
                     partial(out)
             if stop and stop():
@@ -190,7 +161,7 @@ class Project:
             out.owners[f"file {path}"] = self._standalone(path)
         else:
             out.owners[f"file {path}"] = []
-            self._compile(programs, out, stop, focus=path)
+            compiles.compile(programs, out, stop, focus=path)
             if stop and stop():
                 return out
         out.logs.append(f"checked {os.path.relpath(path, self.root)}: {out.compiled} distinct programs of "
@@ -278,7 +249,7 @@ class Project:
                 found[name] = items
         return found
 
-    def _check_program(self, name: str, out: Analysis) -> None:
+    def _check_program(self, name: str, out: Analysis, compiles: CompileRound) -> None:
         """The program's default variant on every target (after a manifest edit)."""
         program = self.manifest.programs[name]
         items = []
@@ -288,154 +259,7 @@ class Project:
                 items.append((target, key, self.resolver.resolve(key, target)))
             except ShaderSourceError as err:
                 items.append((target, key, err))
-        self._compile({name: items}, out)
-
-    def _choose(self, idents: list, first: int, groups: dict, focus: str | None) -> list:
-        """At most ``cap`` programs: the defaults, then greedily the ones that compile lines of
-        ``focus`` (the edited file) no program chosen so far compiles, then round-robin."""
-        if len(idents) <= self.cap:
-            return idents
-        chosen = idents[:first]
-        if focus is not None:
-            lines = {i: self._lines(groups[i][0][1], focus) for i in idents}
-            covered = set().union(*(lines[i] for i in chosen))
-            left = [i for i in idents[first:] if lines[i] - covered]
-            while left and len(chosen) < self.cap:
-                best = max(left, key=lambda i: len(lines[i] - covered))
-                gain = lines[best] - covered
-                if not gain:
-                    break
-                chosen.append(best)
-                covered |= gain
-                left.remove(best)
-        taken = set(chosen)
-        chosen += [i for i in idents if i not in taken][:max(0, self.cap - len(chosen))]
-        return chosen
-
-    @staticmethod
-    def _lines(build, path: str) -> frozenset:
-        """Lines of ``path`` that a build's stage texts contain."""
-        if isinstance(build, ShaderSourceError):
-            return frozenset()
-        out = set()
-        for unit in build.units.values():
-            om = unit.origin_map
-            for run in om.runs:
-                if run.injected is None and run.instance >= 0 and om.instances[run.instance].path == path:
-                    out.update(range(run.src_start, run.src_start + run.count))
-        return frozenset(out)
-
-    def _compile(self, programs: dict, out: Analysis, stop=None, focus: str | None = None) -> None:
-        # distinct programs in round-robin order over (program, target): defaults first
-        queues = []
-        for name, items in programs.items():
-            out.owners[f"program {name}"] = []
-            for target in self.manifest.targets:
-                queues.append([(name, t, k, b) for t, k, b in items if t == target])
-        groups: dict[tuple, list] = {}
-        everything: list[tuple] = []
-        depth = max((len(q) for q in queues), default=0)
-        for k in range(depth):
-            for q in queues:
-                if k < len(q):
-                    name, target, key, build = q[k]
-                    ident = (name, target, "error:" + str(build) if isinstance(build, ShaderSourceError)
-                             else build.program_hash)
-                    if ident not in groups:
-                        groups[ident] = []
-                        everything.append(ident)
-                    groups[ident].append((key, build))
-        order = self._choose(everything, len(queues), groups, focus)
-        if len(order) < len(everything):
-            out.capped = True
-            out.logs.append(f"compiled {len(order)} of {len(everything)} distinct programs reading the file "
-                            f"(cap {self.cap}); the other variants are not checked on this edit")
-        first = order[:len(queues)]   # one distinct program per (program, target): the defaults
-        for ident in [i for i in order if i in self._done]:   # compiled in this analysis already
-            self._add(out, ident, self._context(ident, groups)[0], *self._done[ident])
-        self._compile_full([i for i in first if i not in self._done], groups, out)
-        rest = [i for i in order[len(first):] if i not in self._done]
-        if rest and not (stop and stop()):
-            self._compile_fast(rest, groups, out, stop)
-
-    def _context(self, ident, groups) -> tuple[str, object]:
-        name, target, _ = ident
-        keys = [k for k, _ in groups[ident]]
-        context = f"program {name}, variant {_variant_label(keys[0], self.manifest.programs[name])}, target {target}"
-        if len(keys) > 1:
-            context += f" (+{len(keys) - 1} more variant{'s' if len(keys) > 2 else ''})"
-        return context, groups[ident][0][1]
-
-    def _add(self, out: Analysis, ident, context: str, diags, units) -> None:
-        self._done[ident] = (diags, units)
-        out.owners[f"program {ident[0]}"] += [self._finding(d, units, context) for d in diags]
-
-    def _unavailable(self, out: Analysis, err) -> None:
-        if str(err) not in out.unavailable:
-            out.unavailable.append(str(err))
-
-    def _compile_full(self, idents, groups, out: Analysis) -> None:
-        """As ``check`` compiles: linked, gl330 on Mesa with glslang's second opinion."""
-        for ident in idents:
-            context, build = self._context(ident, groups)
-            if isinstance(build, ShaderSourceError):
-                self._add(out, ident, context, [error_diagnostic(build)], {})
-                continue
-            try:
-                diags = self.compilers.compile(build.units, ident[1])
-            except CompilerUnavailableError as err:
-                self._unavailable(out, err)
-                continue
-            out.compiled += 1
-            self._add(out, ident, context, diags, build.units)
-
-    def _compile_fast(self, idents, groups, out: Analysis, stop) -> None:
-        """The other variants: gl330 on Mesa (a millisecond each); es300 stage texts in one
-        unlinked glslangValidator run (distinct texts only)."""
-        batch: dict[tuple, tuple] = {}     # (stage, canonical hash) -> (stage, unit)
-        es = []
-        for ident in idents:
-            if stop and stop():
-                return
-            context, build = self._context(ident, groups)
-            if isinstance(build, ShaderSourceError):
-                self._add(out, ident, context, [error_diagnostic(build)], {})
-            elif ident[1].startswith("es"):
-                es.append((ident, context, build))
-                for stage, unit in build.units.items():
-                    batch.setdefault((stage, unit.canonical_hash), (stage, unit))
-            else:
-                try:
-                    diags = self.compilers.mesa().compile(build.units).diagnostics
-                except CompilerUnavailableError as err:
-                    self._unavailable(out, err)
-                    continue
-                out.compiled += 1
-                self._add(out, ident, context, diags, build.units)
-        if not es or (stop and stop()):
-            return
-        try:
-            results = self.compilers.glslang().compile_many(list(batch.values()))
-        except CompilerUnavailableError as err:
-            self._unavailable(out, err)
-            return
-        by_text = dict(zip(batch, results))
-        for ident, context, build in es:
-            diags = [d for stage, unit in build.units.items()
-                     for d in by_text[(stage, unit.canonical_hash)].diagnostics]
-            out.compiled += 1
-            self._add(out, ident, context, drop_summaries(diags), build.units)
-
-    def _finding(self, d, units: dict, context: str) -> Finding:
-        path, line = d.path, d.line
-        if path is None or line is None or line < 1 or path.startswith("<"):
-            stage = d.stage if d.stage in units else next(iter(units), None)
-            path = units[stage].path if stage else self.manifest_path
-            line = 1
-        related = tuple((p, n, "included from here") for p, n in d.included_from)
-        if d.injected:
-            related += ((self.manifest_path, 1, f"injected: {d.injected}"),)
-        return Finding(path, line, d.column, d.severity, d.message, [context], related, d.source_text)
+        compiles.compile({name: items}, out)
 
     def _standalone(self, path: str) -> list[Finding]:
         """A file no program reads: preprocess-only errors (stage files) and one note saying so."""
@@ -450,14 +274,16 @@ class Project:
                     self.pp.preprocess(path, target=target)
                 except ShaderSourceError as err:
                     d = error_diagnostic(err)
-                    found.append(self._finding(d, {}, f"preprocess only, target {target}"))
+                    found.append(finding_from_diagnostic(d, {}, f"preprocess only, target {target}",
+                                                         self.manifest_path))
                 except Exception as err:  # noqa: BLE001 - a usage error (no #version ...) is a note
                     found.append(Finding(path, 1, None, "info", str(err), [f"target {target}"]))
         else:
             try:
                 self.cache.get(path)   # decoding errors still show
             except ShaderSourceError as err:
-                found.append(self._finding(error_diagnostic(err), {}, "reading"))
+                found.append(finding_from_diagnostic(error_diagnostic(err), {}, "reading",
+                                                     self.manifest_path))
             except SourceReadError:
                 pass
         return found
