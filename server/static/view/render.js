@@ -22,75 +22,24 @@
 // (effects.js) texin_ssao 4, shadow_map_0..3 6..9, texin_heightmap 11.
 // WebGL2 differences: the albedo target is RGBA8 (RGB8 is not colour-renderable in ES 3.0) and
 // the RGBA32F target needs EXT_color_buffer_float (without it: an error, see server/README.md).
+// Beside it: buffers.js (the std140 blocks' bytes, the tile index strip), tiletextures.js (the
+// tiles' textures behind addTile / setApron / setOrtho), readback.js (readSky, meanColour,
+// terrainShare for tests and tools).
 
-import { columnMajor } from "./camera.js";
-import { APRON_SIZE, TILE_SIZE, groundHeight, groundSamples, tileBounds } from "./tiles.js";
+import { cameraConfig, shadowConfig, sharedConfig, tileIndices } from "./buffers.js";
+import { groundHeight, tileBounds } from "./tiles.js";
 import { FrameEffects } from "./effects.js";
+import * as readBack from "./readback.js";
+import * as tileTextures from "./tiletextures.js";
+
+// main.js, programs.js and pageurl.js import the block builders from here
+export { cameraConfig, shadowConfig, sharedConfig, tileIndices };
 
 export const UNIT = { texin_albedo: 0, texin_position: 1, texin_normal: 2, texin_atmosphere: 3,
   texin_ssao: 4, texin_heightmap: 11,        // from here effects.js's inputs, at pipeline.py's units
   shadow_map_0: 6, shadow_map_1: 7, shadow_map_2: 8, shadow_map_3: 9 };
 const UNIT_HEIGHT = 0, UNIT_ORTHO = 1;
 const BLOCKS = { shared_config: 0, camera_config: 1, shadow_config: 2 };
-
-// -- std140 blocks (offsets: shaders/ubo/*.glsl) ----------------------------------------------
-export function sharedConfig(overrides = {}) {
-  const s = 1 / Math.sqrt(3);
-  const v = {
-    sun_light: [1, 1, 1, 0.25], sun_light_dir: [s, -s, -s, 0], amb_light: [1, 1, 1, 0.5],
-    material_color: [0.5, 0.5, 0.5, 0], material_light_response: [1.5, 3.0, 0.0, 32.0],
-    curtain_settings: [1, 0, 150, 0], overlay_strength: 0.5, ssao_falloff_to_value: 0.5,
-    // uints from offset 112; phong on as RenderSettings (the UBO default 0 shows no relief)
-    phong_enabled: 1, wireframe_mode: 0, normal_mode: 1, overlay_mode: 0, overlay_postshading_enabled: 0,
-    ssao_enabled: 0, ssao_kernel: 32, ssao_range_check: 1, ssao_blur_kernel_size: 1,
-    height_lines_enabled: 0, csm_enabled: 0, overlay_shadowmaps_enabled: 0, ...overrides,
-  };
-  const buf = new ArrayBuffer(160), f = new Float32Array(buf), u = new Uint32Array(buf);
-  ["sun_light", "sun_light_dir", "amb_light", "material_color", "material_light_response", "curtain_settings"]
-    .forEach((name, i) => f.set(v[name], i * 4));
-  f[24] = v.overlay_strength;
-  f[25] = v.ssao_falloff_to_value;
-  ["phong_enabled", "wireframe_mode", "normal_mode", "overlay_mode", "overlay_postshading_enabled",
-    "ssao_enabled", "ssao_kernel", "ssao_range_check", "ssao_blur_kernel_size", "height_lines_enabled",
-    "csm_enabled", "overlay_shadowmaps_enabled"].forEach((name, i) => { u[28 + i] = v[name]; });
-  return buf;
-}
-
-export function cameraConfig(values) {
-  const f = new Float32Array(104);     // 416 bytes
-  f.set(values.position, 0);
-  ["view", "proj", "view_proj", "inv_view_proj", "inv_view", "inv_proj"]
-    .forEach((name, i) => f.set(columnMajor(values[name]), 4 + i * 16));
-  f.set(values.viewport_size, 100);
-  return f;
-}
-
-export function shadowConfig() {
-  const f = new Float32Array(88);      // 352 bytes: identity matrices, the default planes
-  for (let m = 0; m < 4; m++) for (let i = 0; i < 4; i++) f[m * 16 + i * 5] = 1;
-  [1, 2000, 4000, 10000, 100000].forEach((p, i) => { f[64 + i * 4] = p; });
-  f.set([4096, 4096], 84);
-  return f;
-}
-
-// the original's index strip (passes_geometry.surface_quads_with_curtains): 8960 indices
-export function tileIndices(n = TILE_SIZE) {
-  const out = [];
-  for (let row = 0; row < n - 1; row++) {
-    for (let col = 0; col < n; col++) out.push(col + row * n, col + (row + 1) * n);
-    out.push((row + 1) * n + n - 1, (row + 1) * n);
-  }
-  out.length -= 2;
-  const border = [];
-  for (let row = n - 1; row > 0; row--) border.push([row, n - 1]);
-  for (let col = n - 1; col > 0; col--) border.push([0, col]);
-  for (let row = 0; row < n - 1; row++) border.push([row, 0]);
-  for (let col = 0; col < n - 1; col++) border.push([n - 1, col]);
-  let curtain = n * n;
-  for (const [row, col] of border) out.push(col + row * n, curtain++);
-  out.push((n - 1) * n + n - 1, n * n);
-  return new Uint16Array(out);
-}
 
 export class GLError extends Error {}
 
@@ -261,109 +210,13 @@ export class Renderer {
     gl.bindFramebuffer(gl.FRAMEBUFFER, null);
   }
 
-  // -- tiles ------------------------------------------------------------------------------------
-  // an ImageBitmap of a height PNG -> its exact bytes (no colour conversion, no premultiply)
-  readBitmap(bitmap) {
-    const gl = this.gl, w = bitmap.width, h = bitmap.height;
-    const tex = gl.createTexture();
-    gl.bindTexture(gl.TEXTURE_2D, tex);
-    gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);
-    gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
-    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
-    gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA8, w, h, 0, gl.RGBA, gl.UNSIGNED_BYTE, bitmap);
-    gl.bindFramebuffer(gl.FRAMEBUFFER, this.decodeFbo);
-    gl.framebufferTexture2D(gl.FRAMEBUFFER, gl.COLOR_ATTACHMENT0, gl.TEXTURE_2D, tex, 0);
-    const rgba = new Uint8Array(w * h * 4);
-    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, rgba);   // row 0 = the image's top row
-    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-    gl.deleteTexture(tex);
-    return rgba;
-  }
-
-  // the height texture of n x n raw heights (n: 65, or 67 with the apron) and no-data flags (or null)
-  heightTexture(raw, flags, n) {
-    const gl = this.gl;
-    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
-    let heights;
-    if (flags) {             // RG16UI, G = 1 over no data: tile_geometry.glsl's cut (ES: a discard)
-      const rg = new Uint16Array(n * n * 2);
-      for (let i = 0; i < n * n; i++) { rg[2 * i] = raw[i]; rg[2 * i + 1] = flags[i]; }
-      heights = this.texture(gl.RG16UI, n, n, gl.RG_INTEGER, gl.UNSIGNED_SHORT, gl.NEAREST);
-      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RG_INTEGER, gl.UNSIGNED_SHORT, rg);
-    } else {                 // all valid: R16UI (G reads 0 = valid)
-      heights = this.texture(gl.R16UI, n, n, gl.RED_INTEGER, gl.UNSIGNED_SHORT, gl.NEAREST);
-      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RED_INTEGER, gl.UNSIGNED_SHORT, raw);
-    }
-    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
-    return heights;
-  }
-
-  addTile(key, decoded) {
-    const gl = this.gl, n = TILE_SIZE;
-    const heights = this.heightTexture(decoded.raw, decoded.nodata, n);
-    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 1);
-    const ortho = this.texture(gl.RGBA8, n, n, gl.RGBA, gl.UNSIGNED_BYTE, gl.LINEAR);
-    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, n, n, gl.RGBA, gl.UNSIGNED_BYTE, decoded.albedo);
-    gl.pixelStorei(gl.UNPACK_ALIGNMENT, 4);
-    const [z, x, y] = key.split("/").map(Number);
-    // raw: the heights again on the CPU, for the ray-marched shadows' heightmap (shadows.js);
-    // ground: the samples the plane beyond the data is placed by (tiles.js groundHeight)
-    this.tiles.set(key, { heights, ortho, nodata: !!decoded.nodata, albedo: "tint", raw: decoded.raw,
-                          apron: false, ground: groundSamples({ z, x, y }, decoded) });
-  }
-
-  // the tile's height texture becomes (N + 2)^2 with its neighbours' ring (apron.js); false when
-  // the tile is not loaded (any more)
-  setApron(key, texels, flags) {
-    const item = this.tiles.get(key);
-    if (!item) return false;
-    const heights = this.heightTexture(texels, flags, APRON_SIZE);
-    this.gl.deleteTexture(item.heights);
-    item.heights = heights;
-    item.apron = true;
-    return true;
-  }
-
-  // an ImageBitmap of the tile's ortho photo (row 0 = north, as the tint) becomes its albedo:
-  // RGBA8 with a full mip chain (the desktop's build_mipmaps, LINEAR_MIPMAP_LINEAR / LINEAR,
-  // clamped); the tint texture it replaces is deleted. False when the tile is not loaded (any more).
-  setOrtho(key, bitmap) {
-    const gl = this.gl, item = this.tiles.get(key);
-    if (!item) return false;
-    const w = bitmap.width, h = bitmap.height;
-    const levels = Math.floor(Math.log2(Math.max(w, h))) + 1;
-    const tex = gl.createTexture();
-    gl.bindTexture(gl.TEXTURE_2D, tex);
-    gl.texStorage2D(gl.TEXTURE_2D, levels, gl.RGBA8, w, h);
-    gl.pixelStorei(gl.UNPACK_COLORSPACE_CONVERSION_WEBGL, gl.NONE);   // the JPEG's bytes, as PIL reads them
-    gl.pixelStorei(gl.UNPACK_PREMULTIPLY_ALPHA_WEBGL, false);
-    gl.pixelStorei(gl.UNPACK_FLIP_Y_WEBGL, false);
-    gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, bitmap);
-    gl.generateMipmap(gl.TEXTURE_2D);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.LINEAR_MIPMAP_LINEAR);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MAG_FILTER, gl.LINEAR);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_S, gl.CLAMP_TO_EDGE);
-    gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_WRAP_T, gl.CLAMP_TO_EDGE);
-    gl.bindTexture(gl.TEXTURE_2D, null);
-    gl.deleteTexture(item.ortho);
-    item.ortho = tex;
-    item.albedo = "ortho";
-    return true;
-  }
-
-  albedoKinds() {                  // {tint: n, ortho: n} over the loaded tiles
-    const out = { tint: 0, ortho: 0 };
-    for (const item of this.tiles.values()) out[item.albedo]++;
-    return out;
-  }
-
-  dropTile(key) {
-    const item = this.tiles.get(key);
-    if (!item) return;
-    this.gl.deleteTexture(item.heights);
-    this.gl.deleteTexture(item.ortho);
-    this.tiles.delete(key);
-  }
+  // -- tiles (tiletextures.js: their textures in this.tiles) -------------------------------------
+  readBitmap(bitmap) { return tileTextures.readBitmap(this, bitmap); }
+  addTile(key, decoded) { tileTextures.addTile(this, key, decoded); }
+  setApron(key, texels, flags) { return tileTextures.setApron(this, key, texels, flags); }
+  setOrtho(key, bitmap) { return tileTextures.setOrtho(this, key, bitmap); }
+  albedoKinds() { return tileTextures.albedoKinds(this); }
+  dropTile(key) { tileTextures.dropTile(this, key); }
 
   // waits until the GPU has drawn everything issued so far: WebGL's finish() alone returns
   // before the work is done in Chromium (measured: 0.1 ms for a 265 ms SwiftShader frame), a
@@ -375,38 +228,10 @@ export class Renderer {
     gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, this.syncPixel || (this.syncPixel = new Uint8Array(4)));
   }
 
-  // -- read-back for tests and tools --------------------------------------------------------------
-  // the sky target: H rows of [r, g, b], row 0 at the bottom (GL order)
-  readSky() {
-    const gl = this.gl, h = this.size[1], px = new Uint8Array(4 * h);
-    gl.bindFramebuffer(gl.FRAMEBUFFER, this.skyFbo);
-    gl.readPixels(0, 0, 1, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
-    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-    return Array.from({ length: h }, (_, i) => [px[4 * i], px[4 * i + 1], px[4 * i + 2]]);
-  }
-
-  // the mean [r, g, b] of the canvas as last drawn (preserveDrawingBuffer)
-  meanColour() {
-    const gl = this.gl, [w, h] = this.size, px = new Uint8Array(4 * w * h);
-    gl.bindFramebuffer(gl.FRAMEBUFFER, null);
-    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
-    const sum = [0, 0, 0];
-    for (let i = 0; i < px.length; i += 4) { sum[0] += px[i]; sum[1] += px[i + 1]; sum[2] += px[i + 2]; }
-    return sum.map((v) => v / (w * h));
-  }
-
-  // share of G-buffer pixels holding terrain (position.w > 0)
-  terrainShare() {
-    const gl = this.gl, [w, h] = this.size, px = new Float32Array(4 * w * h);
-    gl.bindFramebuffer(gl.READ_FRAMEBUFFER, this.gFbo);
-    gl.readBuffer(gl.COLOR_ATTACHMENT1);
-    gl.readPixels(0, 0, w, h, gl.RGBA, gl.FLOAT, px);
-    gl.readBuffer(gl.COLOR_ATTACHMENT0);
-    gl.bindFramebuffer(gl.READ_FRAMEBUFFER, null);
-    let terrain = 0;
-    for (let i = 3; i < px.length; i += 4) if (px[i] > 0) terrain++;
-    return terrain / (w * h);
-  }
+  // -- read-back for tests and tools (readback.js) ------------------------------------------------
+  readSky() { return readBack.readSky(this); }
+  meanColour() { return readBack.meanColour(this); }
+  terrainShare() { return readBack.terrainShare(this); }
 
   // the forward frame's target: RGBA8 with the G-buffer's depth, made on first use per size
   forwardTarget() {
