@@ -192,7 +192,15 @@ def _centre_y(tile: TileId) -> float:
     return 0.5 * (b.ymin + b.ymax)
 
 
-def ground_height(tiles: list[TileData], camera_z: float) -> float:
+def ground_samples(data: TileData) -> tuple[np.ndarray, float | None]:
+    """A tile's part in ``ground_height``: its ``cut_heights`` and its median world z (None
+    for an empty tile)."""
+    median = (None if data.height_rgb is None else
+              float(np.median(data.heights_m()) * height_scale(latitude_of_y(_centre_y(data.tile)))))
+    return cut_heights(data), median
+
+
+def ground_height(tiles: list[TileData], camera_z: float, samples=ground_samples) -> float:
     """World z of the plane atmosphere_bg.frag shows beyond the data (its ``ground_height``).
 
     The median height of the cut (``cut_heights`` of the drawn tiles) below the camera, so that
@@ -201,18 +209,37 @@ def ground_height(tiles: list[TileData], camera_z: float) -> float:
     downwards: cut points above the camera never border it); where no drawn tile reaches no
     data (a tile tree that simply ends) the median of the drawn tiles' heights; 0 (sea level,
     as the original) without tiles.  At most 1 m below the camera: a plane above it would face
-    away from every downward ray.
+    away from every downward ray.  ``samples``: ``ground_samples`` or a cache of it (GroundSamples).
     """
-    cut = [h for h in (cut_heights(d) for d in tiles) if h.size]
+    per_tile = [samples(d) for d in tiles]
+    cut = [c for c, _ in per_tile if c.size]
     if cut:
         cut = np.concatenate(cut)
         below = cut[cut < camera_z]
         height = float(np.median(below if below.size else cut))
     else:
-        medians = [float(np.median(d.heights_m()) * height_scale(latitude_of_y(_centre_y(d.tile))))
-                   for d in tiles if d.height_rgb is not None]
+        medians = [m for _, m in per_tile if m is not None]
         height = float(np.median(medians)) if medians else 0.0
     return min(height, float(camera_z) - 1.0)
+
+
+class GroundSamples:
+    """``ground_samples`` of each tile, computed once (a tile's cut never changes), so a frame's
+    ``ground_height`` only takes medians; the last ``capacity`` tiles are kept."""
+
+    def __init__(self, capacity: int = 2048):
+        self.capacity = capacity
+        self._items: OrderedDict[TileId, tuple] = OrderedDict()
+
+    def __call__(self, data: TileData) -> tuple:
+        item = self._items.get(data.tile)
+        if item is None:
+            item = self._items[data.tile] = ground_samples(data)
+            while len(self._items) > self.capacity:
+                self._items.popitem(last=False)
+        else:
+            self._items.move_to_end(data.tile)
+        return item
 
 
 def relative_bounds(tile: TileId, camera_position) -> tuple[float, float, float, float]:

@@ -40,7 +40,7 @@ from shaderkit.resources import bundled_manifest
 
 from .gbuffer import Targets
 from .gl_context import RawGL
-from .passes_geometry import TileDrawer, TileTextures, ground_height
+from .passes_geometry import GroundSamples, TileDrawer, TileTextures, ground_height
 from .program_cache import ProgramCache
 from .shadowing import HeightmapBuilder, cascades_needed
 from .shadows import CASCADE_PLANES, shadow_config
@@ -114,6 +114,7 @@ class Pipeline(TileChoice):
         self.overrides: dict = {}  # program name -> handle used instead (benchmarks: uber shaders)
         self.ground_from_data = True  # the ground beyond the data at the cut's height (False: z = 0)
         self.last_ground_height = 0.0  # world z of that plane in the last frame
+        self._ground_samples = GroundSamples()
         self._forward_fbo = None   # (output target, G-buffer, framebuffer) of the forward frame
         # streaming (the viewer): tiles load on worker threads, a frame draws what has arrived
         self.loader = None
@@ -241,7 +242,7 @@ class Pipeline(TileChoice):
         stats.triangles = TRIANGLES_PER_TILE * len(tiles)
 
         with self._stage("atmosphere"):
-            ground = ground_height(tiles, camera.position[2]) if self.ground_from_data else 0.0
+            ground = ground_height(tiles, camera.position[2], self._ground_samples) if self.ground_from_data else 0.0
             self.last_ground_height = ground
             self._screen(handles["atmosphere_bg"], t.sky.fbo, {}, ground_height=ground)
         shadow_textures, shadow_uniforms = {}, {}
