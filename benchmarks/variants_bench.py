@@ -297,15 +297,15 @@ def _tree_size(folder: str) -> dict:
             "manifest_bytes": os.path.getsize(os.path.join(folder, "manifest.json"))}
 
 
-RUNS = ("variants", "build_used", "build_all", "check_files", "check_used", "check_all")
+RUNS = ("variants", "build_used", "build_used_texts", "build_all", "check_files", "check_used", "check_all")
 THROUGHPUT = ("jobs_1", "jobs_2", "fresh_cache", "cached")
 
 
 def project_steps() -> int:
-    """The ticks of ``measure_project``: the matrix, the floor, the start-up, variants, the two
+    """The ticks of ``measure_project``: the matrix, the floor, the start-up, variants, the three
     builds, check of the stage files and of the used variants, the throughput runs (check_all
     is the fresh-cache one)."""
-    return 2 + 4 + 2 + len(THROUGHPUT)
+    return 2 + 5 + 2 + len(THROUGHPUT)
 
 
 def measure_project(root: str, tmp: str, check_all: bool = False, check_keys: int = 400) -> dict:
@@ -334,6 +334,8 @@ def measure_project(root: str, tmp: str, check_all: bool = False, check_keys: in
     commands = {"startup": [sys.executable, "-c", "import shaderkit.cli, shaderkit.matrix, tqdm"],
                 "variants": cli + ["variants", "--root", root],
                 "build_used": cli + ["build", "--root", root, "--out", os.path.join(tmp, "dist-used")],
+                "build_used_texts": cli + ["build", "--root", root, "--format", "texts",   # the baseline
+                                           "--out", os.path.join(tmp, "dist-used-texts")],
                 "build_all": cli + ["build", "--root", root, "--variants", "all",
                                     "--out", os.path.join(tmp, "dist-all")]}
     runs = {}
@@ -365,6 +367,7 @@ def measure_project(root: str, tmp: str, check_all: bool = False, check_keys: in
     runs["check_all"] = throughput["fresh_cache"]
     return {"programs": programs, "stage_files_x_targets": len(pairs), "preprocess_each_once_s": floor,
             "runs": runs, "bundle_used": _tree_size(os.path.join(tmp, "dist-used")),
+            "bundle_used_texts": _tree_size(os.path.join(tmp, "dist-used-texts")),
             "bundle_all": _tree_size(os.path.join(tmp, "dist-all")),
             "check_all": {"selection": "whole matrix" if sample is None else "sample", "sample": sample,
                           "cpus": os.cpu_count(), "load_average": list(os.getloadavg()),
@@ -387,7 +390,7 @@ def _report_project(p: dict) -> None:
             counts = (f"  {r['checked']} text(s)" if name == "check_files" else
                       f"  {r['checked']} program(s), {r['compiled']} compiled on {r['workers']} worker(s), "
                       f"{r['cached']} from cache") + f", {r['errors']} error(s)"
-        print(f"  {name:<12} {r['s']:6.2f} s ({r['cpu_s']:6.1f} CPU s)  peak RSS {r['peak_rss_mb']:6.0f} MB "
+        print(f"  {name:<16} {r['s']:6.2f} s ({r['cpu_s']:6.1f} CPU s)  peak RSS {r['peak_rss_mb']:6.0f} MB "
               f"(process tree {r['tree_rss_mb']:6.0f} MB){counts}")
     c = p["check_all"]
     what = ("the whole matrix" if c["sample"] is None else
@@ -400,7 +403,7 @@ def _report_project(p: dict) -> None:
         print(f"    {label:<24} {r['compiled'] or r['cached']:6} program(s) {'from cache' if not r['compiled'] else 'compiled'}"
               f" in {r['s']:7.2f} s: {r['programs_per_s']:7.1f}/s{own}; {r['cpu_s']:.0f} CPU s: "
               f"{r['programs_per_cpu_s']:.1f}/CPU s; peak RSS {r['peak_rss_mb']:.0f} MB (tree {r['tree_rss_mb']:.0f} MB)")
-    for name in ("bundle_used", "bundle_all"):
+    for name in ("bundle_used", "bundle_used_texts", "bundle_all"):
         b = p[name]
         print(f"  {name:<12} {b['files']} files, {b['bytes'] / 1e6:.2f} MB ({b['disk_bytes'] / 1e6:.2f} MB on disk), "
               f"manifest.json {b['manifest_bytes'] / 1e6:.2f} MB")
@@ -412,7 +415,7 @@ def main(argv) -> int:
     parser.add_argument("--root", default="shaders")
     parser.add_argument("--project", action="store_true",
                         help="also measure ROOT/programs.toml: per program keys and programs (full matrix "
-                             "and reachable), time and peak RSS of variants, build (used, all) and check "
+                             "and reachable), time and peak RSS of variants, build (used, used as texts, all) and check "
                              "(stage files, used, all) as run, check's programs/s on 1 and 2 workers and cached")
     parser.add_argument("--check-all", action="store_true",
                         help="with --project: check the whole matrix (~16k programs, three compile passes and "
