@@ -89,6 +89,20 @@ def _settings(base, forward: bool, phong: bool, ssao, shadows):
     return base.replace(forward=forward, phong=phong, shadow_map_size=SHADOW_MAP_SIZE, **fields)
 
 
+async def _heightmap_builds(page, pipeline, camera, settings) -> dict:
+    """The ray-marched heightmap's build, on each renderer's CPU: both cache it per camera, so the
+    timed frames (one unmoving view) draw it cached; a moving camera builds it every frame."""
+    await _switch(page, False, True, None, "raymarch")
+    page_ms = await page.evaluate("() => { const v = window.shaderkitView; v.timeStages(1);"
+                                  " return v.effects().heightmap.buildMs; }")
+    frame = pipeline.render(camera, settings)
+    tiles = [pipeline.source.fetch(t) for t in frame.tiles]
+    t0 = time.perf_counter()
+    pipeline.heightmap.build_grid(tiles, camera.position, settings.heightmap_size)
+    return {"swiftshader": round(page_ms, 1), "llvmpipe": round((time.perf_counter() - t0) * 1e3, 1),
+            "size": settings.heightmap_size}
+
+
 def _dated_query(preset: str, size) -> str:
     """The preset's camera as the original's URL query, with ``date`` DATE (Europe/Vienna)."""
     import dataclasses
@@ -132,11 +146,13 @@ async def bench_view(page, url: str, dem: Path, preset: str, size, reps: int) ->
         tiles = await page.evaluate("() => window.shaderkitView.tiles")
         render_tiles = stats.tiles
         render_driver = ctx.info["GL_RENDERER"]
+        heightmap = await _heightmap_builds(page, pipeline, camera, _settings(base, *CONFIGS["shadows raymarch"]))
     finally:
         pipeline.release()
         ctx.release()
     out = {"view": f"{preset} {size[0]}x{size[1]}", "preset": preset, "size": list(size),
-           "tiles": {"page": tiles, "render": render_tiles}, "render_driver": render_driver, "configs": {}}
+           "tiles": {"page": tiles, "render": render_tiles}, "render_driver": render_driver,
+           "heightmap_build_ms": heightmap, "configs": {}}
     for label in CONFIGS:
         pr, rr = page_runs[label], render_runs[label]
         stage_names = list(pr[0]["stages"])
@@ -208,6 +224,10 @@ def print_tables(results: dict) -> None:
         for renderer in ("swiftshader", "llvmpipe"):
             p(f"{run['view']:<24}{renderer:<13}" + "".join(
                 f"{run['configs'][lab][renderer]['draw']['ms']:>12.1f} ({run['fig3_cost'][renderer][lab]:+6.0%})" for lab in FIG3))
+    p("  the raymarch rows draw a cached heightmap (one unmoving view); a moving camera builds it every"
+      " frame: " + "; ".join(f"{run['view']} {run['heightmap_build_ms']['swiftshader']:.0f} ms (page) /"
+                             f" {run['heightmap_build_ms']['llvmpipe']:.0f} ms (render), {run['heightmap_build_ms']['size']}^2"
+                             for run in results["runs"]))
     p("\nfig 4  per stage, phong, median ms (share of the draw)")
     for run in results["runs"]:
         for label in ("deferred phong", "forward phong", "ssao+shadows original", "horizon+raymarch"):

@@ -67,3 +67,4 @@ def test_bench_pipeline_browser_times_both_pipelines_on_both_renderers(austria_d
         assert config["swiftshader"]["draw"]["ms"] > 0 and config["llvmpipe"]["draw"]["ms"] > 0
         assert ("background" in config["llvmpipe"]["stages"]) == label.startswith("forward"), (label, config)
     assert run["forward_vs_deferred_page"]["max_steps"] <= 2       # the same shading (test_view_forward.py)
+    assert run["heightmap_build_ms"]["swiftshader"] > 0 and run["heightmap_build_ms"]["llvmpipe"] > 0
