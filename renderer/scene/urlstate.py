@@ -33,9 +33,9 @@ from shaderkit.errors import UsageError
 from shaderkit.renderer.scene.ubo_blocks import SHARED_CONFIG
 
 KEYS = ("config", "campos", "lookat", "date", "quality")
-# the /view page's own settings: not scene state; the page keeps them in the fragment
-# (/view?campos=...#client=me&maxzoom=12), which decode_query never reads
-VIEW_PAGE_KEYS = ("client", "maxzoom")
+# the /view page's own settings (server/static/view/pageurl.js, effects.js): not scene state; the
+# page keeps them in the fragment (/view?campos=...#client=me&maxzoom=12), which decode_query never reads
+VIEW_PAGE_KEYS = ("client", "maxzoom", "pipeline", "ssao", "shadows", "shadowmap")
 _CODES = {"float": "d", "uint": "I", "int": "i", "bool": "I"}
 PAYLOAD_FORMAT = ">" + "".join(_CODES[f.glsl_type.base] * math.prod(f.value_shape or (1,))
                                for f in SHARED_CONFIG.fields)

@@ -202,7 +202,7 @@ def test_view_page_keys_belong_in_the_fragment():
     url = ("http://127.0.0.1:8000/view?campos=47.068000_12.690000_4200.00&quality=0.5"
            "#client=chromium&maxzoom=12")
     assert decode_query(url) == UrlState(campos=GeoPoint(47.068, 12.69, 4200.0), quality=0.5)
-    for key in ("client", "maxzoom"):
+    for key in ("client", "maxzoom", "pipeline", "ssao", "shadows", "shadowmap"):
         with pytest.raises(UrlStateError, match=rf"unknown key '{key}'.*/view page setting.*after '#'"):
             decode_query(f"quality=1&{key}=x")
     with pytest.raises(UrlStateError) as info:

@@ -133,8 +133,6 @@ export const AXIS_FIELDS = {
 // as given; the page writes ssao_enabled as it draws (effects.js picks the sets and lists what
 // it does not draw, the cascades, in urlState.ignored)
 export const PASS_FIELDS = ["ssao_enabled", "csm_enabled", "overlay_shadowmaps_enabled"];
-// every field that picks a variant or a pass
-export const VARIANT_FIELDS = [...Object.values(AXIS_FIELDS).map(([field]) => field), ...PASS_FIELDS];
 // shaders/programs.toml's `when` constraints on the axes above (the served manifest does not carry
 // them; tests/server/test_view_variants.py checks this copy): an axis whose constraint fails keeps
 // its default, as SceneModel.normalize does for the desktop renderer
