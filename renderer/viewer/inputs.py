@@ -69,7 +69,8 @@ class InputMixin:
         if self.ui.captured:
             self.ui.mouse_button(self.ui.captured, False)
             self.ui.captured = None
-        self._drag = None
+        if self._drag is not None and self._drag[0] == button:   # another button ends no drag
+            self._drag = None
 
     def scroll(self, notches: float, x: float, y: float) -> None:
         if self.ui.wants_mouse(x, y):
