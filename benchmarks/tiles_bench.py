@@ -123,6 +123,7 @@ def _pairs(dem: Path, jobs: int, zooms, work: Path, name: str, tries: int, bound
             tick()
         pairs.append(pair)
         if stop_when_quiet and _noise(pair) < QUIET_CPUS:
+            tick(2 * (tries - i - 1))   # the pairs not needed: the bar's total counted them
             break
     return pairs
 

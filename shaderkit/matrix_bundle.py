@@ -81,7 +81,7 @@ def matrix_document(matrix, targets, tick=None, selection=None) -> tuple[dict, d
                 part = matrix.stage(prog, stage, target)
                 if part.unit is None:
                     raise ResidualUnavailable(f"{name}.{stage} at {target}: its texts cannot be shipped as "
-                                              f"one residual ({part.reason}); build --variants used instead",
+                                              f"one residual ({part.reason}); use --format texts instead",
                                               part.error)
                 h = part.unit.text_hash
                 units[h] = part.unit
