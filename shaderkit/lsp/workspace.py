@@ -26,7 +26,7 @@ from ..splice import code_only_edit
 from ..variants import VariantResolver
 from .compile_round import CompileRound
 from .findings import Analysis, Finding, finding_from_diagnostic
-from .graph import IncludeGraph, stage_roots
+from .graph import IncludeGraph, programs_reaching
 from .overlay import MANIFEST, OverlayLoader, load_manifest_text
 
 STAGE_SUFFIXES = (".vert", ".frag", ".geom", ".comp")
@@ -174,14 +174,7 @@ class Project:
         as the preprocessor resolves it); None: every program (the graph could not be read)."""
         try:
             graph = IncludeGraph(self.cache, [self.root])
-            found = set()
-            for name, program in self.manifest.programs.items():
-                for stage in program.stages:
-                    top = self.loader.canonical(self.manifest.stage_path(program, stage))
-                    if path in graph.closure(top, stage_roots(self.manifest, self.root, top)):
-                        found.add(name)
-                        break
-            return found
+            return {name for name, _, _ in programs_reaching(graph, self.manifest, path)}
         except Exception:  # noqa: BLE001 - no shortcut then: resolve every program
             return None
 
