@@ -57,9 +57,15 @@ export class TileFetcher {
     return meta;
   }
 
-  // a frame's selection not loaded yet ({key, z, x, y}): queued, then pump()
+  // a frame's selection not loaded yet ({key, z, x, y}): queued, then pump(); a tile waiting as a
+  // neighbour moves to the tiles (one fetch serves both: fetchTile tells the aprons too)
   want(tiles) {
-    for (const t of tiles) if (!this.pending.has(t.key)) this.pending.set(t.key, { z: t.z, x: t.x, y: t.y });
+    for (const t of tiles) {
+      if (this.pending.has(t.key)) continue;
+      const neighbour = this.neighbourPending.get(t.key);
+      if (neighbour && !neighbour.started) this.neighbourPending.delete(t.key);
+      this.pending.set(t.key, { z: t.z, x: t.x, y: t.y });
+    }
     this.pump();
   }
 
