@@ -156,7 +156,13 @@ CONNECT_TIMEOUT = 3.0   # seconds to reach a --scheduler: the error comes well w
 
 
 def _quiet_dask() -> None:
-    # our errors say what went wrong; Dask's own log lines (and tracebacks) would only add noise
+    # our errors say what went wrong; Dask's own log lines (and tracebacks, e.g. a comm closed
+    # under Ctrl-C) would only add noise.  Importing distributed sets its loggers from dask's
+    # config (INFO), so the levels are set after the import; the config variable also reaches the
+    # worker processes, whose stderr is ours.
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")
+    import distributed  # noqa: F401
+
     for name in ("distributed", "tornado"):
         logging.getLogger(name).setLevel(logging.CRITICAL)
 
